@@ -103,6 +103,20 @@ def bench_dp(quick):
                  f'terminal {opts.terminal} ({len(res.shoot_log)} solves)')]
 
 
+def bench_publish(quick):
+    """Publisher CPU per lockstep step: message objects vs the CDR bytes of hev_msgs_py.cdr_write (the nodes' path)."""
+    import json as _json
+    env = dict(os.environ, PYTHONOPTIMIZE='1', ROS_DOMAIN_ID=str(100 + os.getpid() % 40))   # as the graph runs nodes
+    out = subprocess.run([sys.executable, str(HERE / 'bench_publish.py'), '--n', '1000' if quick else '2000'],
+                         env=env, capture_output=True, text=True, timeout=600)
+    line = next(ln for ln in out.stdout.splitlines()[::-1] if ln.startswith('JSON '))
+    s = _json.loads(line[5:])
+    how = ('process CPU of the publisher, one matched subscriber in another process; fill + publish(msg) -> '
+           'cdr_write + publish(bytes), least of 3 (benchmarks/bench_publish.py)')
+    return [_row(f'{who} publishes, CPU per lockstep step (CDR bytes)', s[who]['cdr_us'], 'us', '(reported)', True,
+                 f'{s[who]["msg_us"]:.0f} us with message objects; ' + how) for who in ('plant', 'controller')]
+
+
 def _round_trip_us(n=3000) -> float:
     """Bare two-process rclpy publish -> reply round trip with the contract's QoS and executor."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50))
@@ -156,10 +170,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='fewer repetitions, 300 s graph run, no DP')
     ap.add_argument('--only', nargs='*', default=None,
-                    help='subset: ecms recognizer plant offline dp graph graph_record')
+                    help='subset: ecms recognizer plant offline dp publish graph graph_record')
     args = ap.parse_args(argv)
     benches = {'ecms': bench_ecms, 'recognizer': bench_recognizer, 'plant': bench_plant, 'offline': bench_offline,
-               'dp': bench_dp, 'graph': bench_graph, 'graph_record': lambda q: bench_graph(q, record=True)}
+               'dp': bench_dp, 'publish': bench_publish, 'graph': bench_graph,
+               'graph_record': lambda q: bench_graph(q, record=True)}
     wanted = args.only or [k for k in benches if not (args.quick and k == 'dp')]
     rows = []
     for name in wanted:

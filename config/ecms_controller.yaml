@@ -33,6 +33,9 @@
     vehicle_config: ''        # '' = config/vehicles/city_bus_18t.yaml
     time_mode: lockstep       # lockstep (sim time, deterministic) | realtime (wall clock + watchdog)
     style_sync: true          # lockstep: apply each period's level from the same step in every run
-    style_timeout_s: 5.0      # lockstep: wall-time deadline of that wait (only a silent recogniser hits it)
+    # a style estimate this late (wall time; realtime: period_s + this since the last one) -> the recogniser counts as
+    # stopped: constant-EF ECMS (level 0) until estimates return. 5 s: a loaded 2-core machine delays an estimate
+    # by well under 1 s, so only a silent or dead recogniser hits it
+    style_timeout_s: 5.0
     period_s: 1.0             # recogniser period T (Eq. 25: update every T = 1 s)
     input_max_age_s: 0.2      # realtime watchdog: 10 plant steps at 50 Hz without inputs -> safe command

@@ -11,7 +11,9 @@
     soc0: 0.6                   # paper: SoC_ref = 0.6, runs start there
     time_mode: lockstep         # lockstep (sim time, deterministic) | realtime (wall clock 50 Hz + watchdog)
     t_end: -1.0                 # < 0: the whole cycle
-    command_timeout_s: 30.0     # lockstep: a controller silent this long fails the run (never a hang)
+    # lockstep: a controller silent this long fails the run (never a hang). 15 s: the controller itself may wait
+    # style_timeout_s (5 s) for a late style estimate; three times that is never a live controller
+    command_timeout_s: 15.0
     start_timeout_s: 60.0       # lockstep: discovery of wait_for_nodes must finish within this
     watchdog_s: 0.1             # realtime: 5 missed 50 Hz commands -> safe command
     progress_every_s: 60.0      # sim seconds between progress lines (hev-run shows them)

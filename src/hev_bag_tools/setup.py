@@ -24,6 +24,7 @@ setup(
             'hev_bag_record = hev_bag_tools.record:main',
             'hev_bag_play = hev_bag_tools.play:main',
             'hev-bag-export = hev_bag_tools.export:main',
+            'hev-bag-digest = hev_bag_tools.digest:main',
         ],
     },
 )

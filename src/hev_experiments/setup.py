@@ -45,6 +45,7 @@ setup(
         'console_scripts': [
             'hev-run = hev_experiments.run:main',
             'hev-sweep = hev_experiments.sweep:main',
+            'hev-eval = hev_experiments.evaluate:main',
         ],
     },
 )

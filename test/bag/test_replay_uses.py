@@ -76,7 +76,7 @@ def run_lockstep_in_process(bag, plant_params: dict, ecms_params: dict, domain_i
     try:
         base = dataclasses.asdict(load_params())          # config/ecms_controller.yaml, as hev-run does
         nodes.append(EcmsControllerNode(context=ctx, parameter_overrides=ov(
-            {**base, **ecms_params, 'wait_for_nodes': 'hev_bag_record'})))
+            {**base, **ecms_params, 'wait_for_nodes': 'style_recognizer,hev_bag_record'})))
         nodes.append(StyleRecognizerNode(context=ctx, parameter_overrides=ov(
             {'wait_for_nodes': 'ecms_controller,hev_bag_record'})))
         plant = PlantSimNode(context=ctx, parameter_overrides=ov(
@@ -275,7 +275,7 @@ def test_closed_loop_other_strategy_as_processes(original, tmp_path, domain_id):
     nodes = [
         NodeProcess('hev_bag_record', 'hev_bag_tools', 'hev_bag_record', ['-o', str(new)], drains=True),
         NodeProcess('ecms_controller', 'hev_ecms_controller', 'ecms_controller', ros_args(
-            [config_path('ecms_controller.yaml')], {'strategy': 'aecms_style', 'wait_for_nodes': 'hev_bag_record'})),
+            [config_path('ecms_controller.yaml')], {'strategy': 'aecms_style', 'wait_for_nodes': 'style_recognizer,hev_bag_record'})),
         NodeProcess('style_recognizer', 'hev_style_recognizer', 'style_recognizer', ros_args(
             [config_path('style_recognizer.yaml')], {'wait_for_nodes': 'ecms_controller,hev_bag_record'})),
         NodeProcess('plant_sim', 'hev_plant_sim', 'plant_sim', ros_args(

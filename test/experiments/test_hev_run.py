@@ -17,17 +17,21 @@ BIN = Path(sys.executable).parent
 T_END = 60.0          # the CCBC's first 30 s are standstill: 60 s includes a launch and a stop
 
 
+DOMAIN_ID = str(10 + (os.getpid() * 3) % 80)
+
+
 def _left_behind(marker_key='HEV_RUN_ID'):
-    """PIDs of live processes whose environment carries a hev-run marker."""
+    """PIDs of live processes whose environment carries a hev-run marker and this test's domain id (another hev-run
+    on the machine, e.g. a second test session, is not ours)."""
     found = []
     for d in Path('/proc').iterdir():
         if not d.name.isdigit() or int(d.name) == os.getpid():
             continue
         try:
-            env = (d / 'environ').read_bytes()
+            env = (d / 'environ').read_bytes().split(b'\0')
         except OSError:
             continue
-        if marker_key.encode() + b'=' in env:
+        if any(e.startswith(marker_key.encode() + b'=') for e in env) and f'ROS_DOMAIN_ID={DOMAIN_ID}'.encode() in env:
             found.append(int(d.name))
     return found
 
@@ -35,7 +39,7 @@ def _left_behind(marker_key='HEV_RUN_ID'):
 @pytest.fixture(scope='module')
 def run_folder(tmp_path_factory, ):
     out = tmp_path_factory.mktemp('hevrun') / 'run'
-    did = str(10 + (os.getpid() * 3) % 80)
+    did = DOMAIN_ID
     proc = subprocess.run([str(BIN / 'hev-run'), '--t-end', str(T_END), '--driver', 'moderate-3',
                            '--strategy', 'aecms_style', '--strategy', 'ecms', '--out', str(out),
                            '--domain-id', did], capture_output=True, text=True, timeout=400)

@@ -85,7 +85,7 @@ def test_constants_file_validation(tmp_path):
     with pytest.raises(M.MetricsConfigError, match=r"ev.yaml: key 'evaluation.eta_engine': got 4.0, expected a number"):
         M.EvaluationConstants.load(p)
     p.write_text('evaluation:\n  soc_ref: 0.6\n')
-    with pytest.raises(M.MetricsConfigError, match="eta_engine' missing"):
+    with pytest.raises(M.MetricsConfigError, match="key 'evaluation.eta_engine': got '<missing>'"):
         M.EvaluationConstants.load(p)
     p.write_text('evaluation:\n  soc_ref: 0.6\n  eta_engine: 0.4\n  eta_motor: 0.9\n')
     c = M.EvaluationConstants.load(p)

@@ -9,8 +9,8 @@
 """
 from .bag_reader import BagMessage, BagReader
 from .bag_writer import BagWriter, TopicInfo
-from .errors import (BagError, BagExistsError, BagReadError, MessageDefinitionError, TruncatedBagError,
-                     UnknownTopicError, UnknownTypeError)
+from .errors import (BagError, BagExistsError, BagReadError, MessageDefinitionError, TopicTypeError,
+                     TruncatedBagError, UnknownTopicError, UnknownTypeError)
 
 __all__ = ['BagMessage', 'BagReader', 'BagWriter', 'TopicInfo', 'BagError', 'BagExistsError', 'BagReadError',
-           'MessageDefinitionError', 'TruncatedBagError', 'UnknownTopicError', 'UnknownTypeError']
+           'MessageDefinitionError', 'TopicTypeError', 'TruncatedBagError', 'UnknownTopicError', 'UnknownTypeError']

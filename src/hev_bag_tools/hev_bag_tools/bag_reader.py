@@ -36,7 +36,7 @@ from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from .bag_writer import TopicInfo
-from .errors import BagReadError, TruncatedBagError, UnknownTopicError, UnknownTypeError
+from .errors import BagReadError, TopicTypeError, TruncatedBagError, UnknownTopicError, UnknownTypeError
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 
@@ -107,9 +107,16 @@ class BagReader:
         else:
             raise BagReadError(f'{self.path}: no such bag directory or .mcap file')
         for f in self.files:
-            with open(f, 'rb') as fh:
-                if fh.read(8) != MCAP_MAGIC:
-                    raise BagReadError(f'{f}: not an MCAP file (bad magic)')
+            try:
+                with open(f, 'rb') as fh:
+                    head = fh.read(8)
+            except OSError as exc:
+                raise BagReadError(f'{f}: cannot read ({exc.strerror or exc})') from None
+            if not head:
+                raise BagReadError(f'{f}: empty file (0 bytes), expected an MCAP file (a rosbag2 bag)')
+            if head != MCAP_MAGIC:
+                raise BagReadError(f'{f}: not an MCAP file (bad magic); got first bytes {head!r}, expected '
+                                   f'{MCAP_MAGIC!r} (a rosbag2 bag in the mcap storage format)')
         self._scan: _Scan | None = None
         self.topics: dict[str, TopicInfo] = self._topics()
         self.selected: tuple[str, ...] | None = (tuple(self._selected_topics(topics)) if topics is not None
@@ -194,6 +201,18 @@ class BagReader:
                 bad.setdefault(ty, []).append(t)
         if bad:
             raise UnknownTypeError(bad)
+
+    def check_contract_types(self, topics: Iterable[str] | None = None) -> None:
+        """Raise TopicTypeError if a selected topic that the hev_msgs_py contract knows has another type in the
+        bag (e.g. a foreign bag that reuses a contract topic name): reading it as the contract's type is
+        impossible, so the tools stop with a message instead of failing on the first message."""
+        from hev_msgs_py import topics as T
+        bad = []
+        for t in self._selected_topics(topics):
+            if t in T.TOPICS and self.topics[t].type_name != T.TOPICS[t].type_name:
+                bad.append(f'{t} has type {self.topics[t].type_name!r}, expected {T.TOPICS[t].type_name!r}')
+        if bad:
+            raise TopicTypeError(f'{self.path}: ' + '; '.join(bad) + ' (the hev_msgs_py topic contract)')
 
     # --- iteration ----------------------------------------------------------------------------------------
     def __iter__(self) -> Iterator[BagMessage]:

@@ -22,3 +22,23 @@ def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
         else:
             ours.append(a)
     return ours, ros
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite number (NaN/inf refused: ``--rate nan`` would otherwise slip past ``> 0`` checks)."""
+    import argparse
+    import math
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'got {text!r}, expected a number') from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f'got {text!r}, expected a finite number')
+    return v
+
+
+def init_error_message(exc) -> str:
+    """rclpy.init's RCLError (a malformed --ros-args rule, an unparsable --params-file) in one line, without the
+    C source locations ("..., at /project/src/rcl/arguments.c:415")."""
+    import re
+    return re.sub(r',? at /\S+\.c:\d+', '', ' '.join(str(exc).split())).strip()

@@ -31,6 +31,10 @@ class UnknownTypeError(BagError):
                          f'these topics out with --topics / topics=[...]')
 
 
+class TopicTypeError(BagError):
+    """A contract topic of the bag carries another message type than the hev_msgs_py contract says."""
+
+
 class BagReadError(BagError):
     """The bag cannot be opened at all (missing file, not an MCAP file, bad metadata.yaml)."""
 

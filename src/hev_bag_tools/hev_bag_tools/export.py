@@ -122,6 +122,7 @@ def align(samples: list[tuple[int, dict]]) -> tuple[np.ndarray, dict[str, np.nda
 def collect(reader: BagReader, topics=None) -> tuple[list[tuple[int, dict]], object]:
     """(samples for ``align``, TruncatedBagError or None) from a bag's contract topics."""
     sel = [t for t in (topics if topics is not None else reader.topics) if t in T.TOPICS]
+    reader.check_contract_types(sel)
     samples: list[tuple[int, dict]] = []
     pending: list[tuple[int, dict]] = []   # unstamped values before the first stamp (log-time fallback)
     sim_now = None
@@ -188,7 +189,12 @@ def main(argv=None) -> int:
         print(f'hev-bag-export: {exc}', file=sys.stderr)
         return 1
     t_ns, cols = align(samples)
-    write_csv(args.output, t_ns, cols)
+    try:
+        write_csv(args.output, t_ns, cols)
+    except OSError as exc:
+        print(f'hev-bag-export: argument -o/--output: cannot write {args.output!r} ({exc.strerror or exc}), expected '
+              f'a writable file path', file=sys.stderr)
+        return 2
     msg = f'hev-bag-export: wrote {len(t_ns)} row(s) x {len(cols)} signal(s) to {args.output}'
     if not args.no_parquet:
         try:

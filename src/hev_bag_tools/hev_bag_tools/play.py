@@ -32,7 +32,7 @@ from typing import Callable, Iterable
 from hev_msgs_py import topics as T
 
 from .bag_reader import BagReader
-from .cli_util import split_ros_args
+from .cli_util import finite_float, init_error_message, split_ros_args
 from .errors import BagError, TruncatedBagError
 
 CLOCK_TOPIC = T.CLOCK
@@ -96,6 +96,13 @@ class Player:
         self.start_offset_ns = int(round(start_offset * 1e9))
         self.clock_period_ns = int(round(1e9 / clock_hz)) if clock else None
         remap = remap or {}
+        # a contract topic published with another type would silently never match the graph's subscribers
+        self.reader.check_contract_types([t for t in sel if remap.get(t, t) == t])
+        bad = [f'{t} -> {remap[t]} has type {self.reader.topics[t].type_name!r}, expected '
+               f'{T.TOPICS[remap[t]].type_name!r}' for t in sel
+               if t in remap and remap[t] in T.TOPICS and self.reader.topics[t].type_name != T.TOPICS[remap[t]].type_name]
+        if bad:
+            raise BagError('--remap: ' + '; '.join(bad) + ' (the hev_msgs_py topic contract)')
         from hev_msgs_py.topics import msg_class
         self.publishers = {}
         for t in sel:
@@ -216,20 +223,20 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='hev_bag_play', description=__doc__.split('\n\n')[0])
     p.add_argument('bag', help='bag directory or .mcap file')
     g = p.add_mutually_exclusive_group()
-    g.add_argument('--rate', type=float, default=1.0, help='playback rate factor (default 1)')
+    g.add_argument('--rate', type=finite_float, default=1.0, help='playback rate factor (default 1)')
     g.add_argument('--fast', action='store_true', help='publish as fast as possible (ignore timing)')
-    p.add_argument('--start-offset', type=float, default=0.0, help='skip the first S seconds of the bag')
+    p.add_argument('--start-offset', type=finite_float, default=0.0, help='skip the first S seconds of the bag')
     p.add_argument('--topics', nargs='+', default=None, help='only these topics')
     p.add_argument('--remap', nargs='+', action='extend', default=[], metavar='FROM:=TO', help='rename topics')
     p.add_argument('--loop', action='store_true', help='replay until interrupted')
-    p.add_argument('--clock', nargs='?', type=float, const=DEFAULT_CLOCK_HZ, default=None, metavar='HZ',
+    p.add_argument('--clock', nargs='?', type=finite_float, const=DEFAULT_CLOCK_HZ, default=None, metavar='HZ',
                    help=f'publish /clock from the bag time (default {DEFAULT_CLOCK_HZ:g} Hz of bag time)')
-    p.add_argument('--wait-subscribers', type=float, default=0.0, metavar='SECONDS',
+    p.add_argument('--wait-subscribers', type=finite_float, default=0.0, metavar='SECONDS',
                    help='before playing, wait up to SECONDS until every topic has a subscriber')
     p.add_argument('--wait-for-nodes', nargs='+', action='extend', default=[], metavar='NODE',
                    help='before playing, wait until these nodes (names, or comma-separated) subscribe to every topic '
                         f'the contract says they take (deadline: --wait-subscribers, else {DEFAULT_NODE_WAIT_S:g} s)')
-    p.add_argument('--delay', type=float, default=0.0, help='sleep S seconds before playing')
+    p.add_argument('--delay', type=finite_float, default=0.0, help='sleep S seconds before playing')
     p.add_argument('--node-name', default='hev_bag_play')
     return p
 
@@ -239,6 +246,10 @@ def main(argv=None) -> int:
     from rclpy.signals import SignalHandlerOptions
     ours, ros_args = split_ros_args(sys.argv[1:] if argv is None else list(argv))
     args = _parser().parse_args(ours)
+    for name, v in (('--delay', args.delay), ('--wait-subscribers', args.wait_subscribers)):
+        if v < 0:
+            print(f'hev_bag_play: argument {name}: got {v:g}, expected a number of seconds >= 0', file=sys.stderr)
+            return 2
     player = None
 
     def on_signal(_signum, _frame):
@@ -248,7 +259,11 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     ctx = rclpy.Context()
-    rclpy.init(args=['hev_bag_play', *ros_args], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=['hev_bag_play', *ros_args], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as exc:   # rclpy's RCLError: bad --ros-args
+        print(f'hev_bag_play: ROS arguments: {init_error_message(exc)}', file=sys.stderr)
+        return 2
     try:
         from rclpy.node import Node
         node = Node(args.node_name, context=ctx)

@@ -25,7 +25,7 @@ from typing import Iterable
 from hev_msgs_py import topics as T
 
 from .bag_writer import BagWriter
-from .cli_util import split_ros_args
+from .cli_util import finite_float, init_error_message, split_ros_args
 from .errors import BagError
 from .inproc import cdr_stamp_ns, contract_topics, stamp_offset
 
@@ -119,8 +119,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('-o', '--output', required=True, help='bag directory to create')
     p.add_argument('--topics', nargs='+', default=None, help='contract topics (default: all of the contract)')
     p.add_argument('--overwrite', action='store_true', help='replace an existing bag directory')
-    p.add_argument('--duration', type=float, default=None, help='stop after this many seconds (wall clock)')
-    p.add_argument('--idle-timeout', type=float, default=None,
+    p.add_argument('--duration', type=finite_float, default=None, help='stop after this many seconds (wall clock)')
+    p.add_argument('--idle-timeout', type=finite_float, default=None,
                    help='stop when no message arrived for this many seconds (after the first one)')
     p.add_argument('--executor', choices=('events', 'single'), default='events',
                    help='rclpy.experimental.EventsExecutor (default, fastest) or SingleThreadedExecutor')
@@ -146,7 +146,11 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     ctx = rclpy.Context()
-    rclpy.init(args=['hev_bag_record', *ros_args], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=['hev_bag_record', *ros_args], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as exc:   # rclpy's RCLError: bad --ros-args
+        print(f'hev_bag_record: ROS arguments: {init_error_message(exc)}', file=sys.stderr)
+        return 2
     rec = None
     try:
         from rclpy.node import Node

@@ -23,6 +23,17 @@ NODE_KEYS = ('use_sim_time', 'vehicle_config', 'warn_throttle_s', 'qos_depth', '
              'style_timeout_s', 'period_s', 'input_max_age_s', 'wait_for_nodes')
 
 
+#: allowed range of every numeric parameter (EcmsParams.validate)
+_RANGES = {
+    'lambda_style': (0.0, 1.0), 'k_soc': (0.0, 50.0), 'soc_ref': (0.0, 1.0),
+    'ef_min': (1e-3, 100.0), 'ef_max': (1e-3, 100.0), 'q_lhv_j_per_g': (-1e9, 1e5),
+    'min_on_time_s': (0.0, 600.0), 'min_off_time_s': (0.0, 600.0), 'start_penalty_g': (0.0, 100.0),
+    'delta_aggressive': (0.0, 5.0), 'delta_moderate': (0.0, 5.0), 'dt': (1e-4, 1.0),
+    'v_max_mps': (1.0, 200.0), 's0': (-1e9, 100.0), 'regen_min_rpm': (0.0, 10000.0),
+    'soc_window_margin': (0.0, 0.2),
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class EcmsParams:
     # --- equivalence factor ---------------------------------------------------------------------------
@@ -106,15 +117,9 @@ class EcmsParams:
                     err(f.name, val, 'an integer in [3, 2001]')
                 continue
             if not isinstance(val, (int, float)) or isinstance(val, bool) or not math.isfinite(val):
-                err(f.name, val, 'a finite number')
-        rng = {
-            'lambda_style': (0.0, 1.0), 'k_soc': (0.0, 50.0), 'soc_ref': (0.0, 1.0),
-            'ef_min': (1e-3, 100.0), 'ef_max': (1e-3, 100.0), 'q_lhv_j_per_g': (-1e9, 1e5),
-            'min_on_time_s': (0.0, 600.0), 'min_off_time_s': (0.0, 600.0), 'start_penalty_g': (0.0, 100.0),
-            'delta_aggressive': (0.0, 5.0), 'delta_moderate': (0.0, 5.0), 'dt': (1e-4, 1.0),
-            'v_max_mps': (1.0, 200.0), 's0': (-1e9, 100.0), 'regen_min_rpm': (0.0, 10000.0),
-            'soc_window_margin': (0.0, 0.2),
-        }
+                lo_hi = _RANGES.get(f.name)
+                err(f.name, val, 'a finite number' + (f' in [{lo_hi[0]}, {lo_hi[1]}]' if lo_hi else ''))
+        rng = _RANGES
         for key in sorted(rng):
             lo, hi = rng[key]
             val = float(getattr(self, key))
@@ -139,18 +144,10 @@ def default_params_path():
 
 def load_params(path=None, ignore=NODE_KEYS):
     """EcmsParams from a ROS 2 params file (``/**: ros__parameters:`` or ``ecms_controller: ...``)."""
-    import yaml
     path = str(path) if path is not None else str(default_params_path())
-    try:
-        with open(path, encoding='utf-8') as fh:
-            doc = yaml.safe_load(fh)
-    except OSError as exc:
-        raise EcmsConfigError(path, '', f'an unreadable file ({exc.strerror})', 'a readable YAML params file') \
-            from None
-    except yaml.YAMLError as exc:
-        raise EcmsConfigError(path, '', f'invalid YAML ({exc})', 'a ROS 2 params file') from None
-    if not isinstance(doc, dict):
-        raise EcmsConfigError(path, '', doc, 'a mapping')
+    # safe loading only (data, never code): unreadable file / YAML error / refused tag / non-mapping -> EcmsConfigError
+    from hev_powertrain.config import load_yaml
+    doc = load_yaml(path, EcmsConfigError, "a ROS 2 params file (a mapping '/**: ros__parameters: ...')")
     for node_key in ('/**', 'ecms_controller', '/ecms_controller'):
         if node_key in doc:
             sec = doc[node_key]

@@ -157,6 +157,7 @@ class GraphRun:
         self.t_total = None
         self.peak_rss_mb: dict[str, float] = {}
         self.run_id = f'{os.getpid()}-{time.monotonic_ns()}'
+        self.on_failure = None      # callable(message): told at once when the run fails, before the teardown
 
     def env(self) -> dict:
         e = dict(os.environ)
@@ -210,6 +211,10 @@ class GraphRun:
                     raise GraphError(f'no progress for {self.stall_timeout:.0f} s (last sim time {self.t_sim:.1f} s);'
                                      f' plant log tail:\n{main.log_tail()}')
                 time.sleep(0.05)
+        except GraphError as exc:
+            if self.on_failure is not None:
+                self.on_failure(str(exc))
+            raise
         finally:
             self.stop()
         return wall
@@ -226,16 +231,21 @@ class GraphRun:
                 n.wait(max(0.1, deadline - time.monotonic()))
 
     def stop(self):
-        """SIGINT everyone still running, wait with a deadline, SIGKILL what remains. Never leaves a process."""
-        for n in self.nodes:
-            n.signal(signal.SIGINT)
-        deadline = time.monotonic() + self.stop_timeout
-        for n in self.nodes:
-            n.wait(max(0.1, deadline - time.monotonic()))
-        for n in self.nodes:
-            if n.poll() is None:
-                n.signal(signal.SIGKILL)
-                n.wait(5.0)
+        """Tear down what still runs (after a failure or Ctrl-C; after a normal end ``drain`` already stopped all):
+        SIGTERM the publishers (each waits at most 1 s for acknowledgements, see node_utils.run_node), then SIGINT
+        the draining nodes (the recorder finalises its bag), each group with a deadline, SIGKILL what overstays.
+        Never leaves a process."""
+        for group, sig in (([n for n in self.nodes if not n.drains], signal.SIGTERM),
+                           ([n for n in self.nodes if n.drains], signal.SIGINT)):
+            for n in group:
+                n.signal(sig)
+            deadline = time.monotonic() + self.stop_timeout
+            for n in group:
+                n.wait(max(0.1, deadline - time.monotonic()))
+            for n in group:
+                if n.poll() is None:
+                    n.signal(signal.SIGKILL)
+                    n.wait(5.0)
         for n in self.nodes:
             n.close_log()
 

@@ -16,13 +16,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
+from hev_powertrain.errors import ConfigError
 
 from hev_msgs_py.data import OperatingMode, StyleTruth
 
 
-class MetricsConfigError(ValueError):
-    pass
+class MetricsConfigError(ConfigError):
+    """A mistake in config/evaluation.yaml: "<file>: key '<key>': got <value>, expected <what>"."""
 
 
 @dataclass(frozen=True)
@@ -39,24 +39,28 @@ class EvaluationConstants:
     def load(cls, path=None, vehicle=None) -> 'EvaluationConstants':
         """soc_ref and Eq. 33's efficiencies from config/evaluation.yaml; the diesel's heating value and density
         from the vehicle config (engine.fuel_lhv, engine.fuel_density: one source of truth, shared with ECMS)."""
+        from hev_powertrain.config import load_yaml
         from hev_powertrain.paths import config_path
         path = Path(path) if path else Path(config_path('evaluation.yaml'))
-        try:
-            doc = yaml.safe_load(path.read_text())['evaluation']
-        except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
-            raise MetricsConfigError(f'{path}: cannot read the evaluation constants (top key "evaluation"): {exc}')
+        top = load_yaml(path, MetricsConfigError, "a mapping with the key 'evaluation'")   # safe loading only
+        for k in top:
+            if k != 'evaluation':
+                raise MetricsConfigError(path, str(k), top[k], "only the top-level key 'evaluation'")
+        doc = top.get('evaluation')
+        if not isinstance(doc, dict):
+            raise MetricsConfigError(path, 'evaluation', '<missing>' if doc is None else doc,
+                                     'a mapping of ' + ', '.join(cls._RANGES))
+        for k in doc:
+            if k not in cls._RANGES:
+                raise MetricsConfigError(path, f'evaluation.{k}', doc[k], 'one of the keys ' + ', '.join(cls._RANGES))
         vals = {}
         for key, (lo, hi) in cls._RANGES.items():
             if key not in doc:
-                raise MetricsConfigError(f"{path}: key 'evaluation.{key}' missing (expected a number in [{lo}, {hi}])")
-            try:
-                v = float(doc[key])
-            except (TypeError, ValueError):
-                v = math.nan
-            if not (lo <= v <= hi):
-                raise MetricsConfigError(f"{path}: key 'evaluation.{key}': got {doc[key]!r}, expected a number in "
-                                         f"[{lo}, {hi}]")
-            vals[key] = v
+                raise MetricsConfigError(path, f'evaluation.{key}', '<missing>', f'a number in [{lo}, {hi}]')
+            v = doc[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= v <= hi):   # NaN fails too
+                raise MetricsConfigError(path, f'evaluation.{key}', v, f'a number in [{lo}, {hi}]')
+            vals[key] = float(v)
         if vehicle is None:
             from hev_powertrain.config import load_vehicle
             vehicle = load_vehicle()
@@ -143,6 +147,11 @@ def compute_metrics(trace: dict, capacity_ah: float, u_oc_nominal_v: float,
     out['battery_net_energy_j'] = float(np.sum(pb) * dt)
     out['total_energy_j'] = fuel_g / 1000.0 * constants.diesel_lhv_j_per_kg + out['battery_net_energy_j']
     out.update(style_metrics(trace))
+    # a trace cut short (hev_experiments.trace: a partial bag) says so in its metrics, never silently
+    partial = trace.get('partial')
+    out['partial'] = bool(partial)
+    if partial:
+        out['partial_reason'] = partial['reason']
     return out
 
 

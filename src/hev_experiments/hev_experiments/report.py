@@ -60,7 +60,14 @@ def write_report(out: Path, results: list[dict], figures: bool = True, title: st
     dump_json(out / 'metrics.json', {r['spec'].label: {'spec': vars(r['spec']), 'metrics': r['metrics'],
                                                         'bag': r.get('bag')} for r in results})
     labels = [r['spec'].label for r in results]
-    md = [f'# {title}\n', comparison_table(labels, [r['metrics'] for r in results])]
+    md = [f'# {title}\n']
+    partial = [r['spec'].label for r in results if r['metrics'].get('partial')]
+    if partial:
+        md.append('> **Partial results**: the run(s) ' + ', '.join(partial) + ' ended early (a node failed or the '
+                  'bag is truncated); their metrics cover only what was recorded — '
+                  + '; '.join(f"{r['spec'].label}: {r['metrics'].get('partial_reason', '')}" for r in results
+                              if r['metrics'].get('partial')) + '\n')
+    md.append(comparison_table(labels, [r['metrics'] for r in results]))
     base = {r['spec'].driver: r['metrics'] for r in results if r['spec'].strategy == 'ecms'}
     lines = []
     for r in results:

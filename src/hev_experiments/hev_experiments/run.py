@@ -76,7 +76,9 @@ def graph_nodes(spec: RunSpec, bag_dir: Path, record: bool = True, nice_recorder
 
     from .graph import NodeProcess, ros_args
     params = spec.node_params()
-    waiting_ctrl = 'hev_bag_record' if record else ''
+    # the controller also waits until it hears the recogniser (its estimate subscription matched), so that no
+    # period's level can be missed at start-up (style_sync would otherwise not wait for a recogniser it has not seen)
+    waiting_ctrl = 'style_recognizer' + (',hev_bag_record' if record else '')
     waiting_rec = 'ecms_controller' + (',hev_bag_record' if record else '')
     waiting_plant = 'ecms_controller,style_recognizer' + (',hev_bag_record' if record else '')
     nodes = []
@@ -103,6 +105,8 @@ def run_graph(spec: RunSpec, out: Path, domain_id: int, progress=None) -> dict:
     bag = out / 'bags' / spec.label
     logs = out / 'logs' / spec.label
     g = GraphRun(graph_nodes(spec, bag), main='plant_sim', domain_id=domain_id, log_dir=logs, progress=progress)
+    g.on_failure = lambda msg: print(f'\nhev-run: {spec.label}: {msg.splitlines()[0]}; stopping the graph',
+                                     file=sys.stderr, flush=True)
     wall = g.run()
     codes = g.exit_codes()
     if codes.get('hev_bag_record') not in (0, None):
@@ -137,7 +141,8 @@ def run_in_process(spec: RunSpec, out: Path, domain_id: int, progress=None) -> d
         import dataclasses
         base = dataclasses.asdict(load_params())
         ctrl = EcmsControllerNode(context=ctx, parameter_overrides=ov({**base, **params['ecms_controller'],
-                                                                         'wait_for_nodes': 'hev_bag_record'}))
+                                                                         'wait_for_nodes': 'style_recognizer,'
+                                                                                           'hev_bag_record'}))
         recog = StyleRecognizerNode(context=ctx, parameter_overrides=ov(
             {k: v for k, v in params['style_recognizer'].items()} | {'wait_for_nodes': 'ecms_controller'}))
         plant = PlantSimNode(context=ctx, parameter_overrides=ov(
@@ -171,12 +176,14 @@ def run_in_process(spec: RunSpec, out: Path, domain_id: int, progress=None) -> d
     return {'bag': str(bag), 'wall_s': time.monotonic() - t0, 'logs': ''}
 
 
-def evaluate_bag(bag: str, spec: RunSpec) -> tuple[dict, dict]:
+def evaluate_bag(bag: str, spec: RunSpec, allow_partial: bool = False) -> tuple[dict, dict]:
+    """(trace, metrics) of a recorded run; ``allow_partial``: a truncated/incomplete bag gives the metrics of what
+    was recorded, flagged ``partial`` (see trace.trace_from_bag)."""
     from hev_powertrain.config import load_vehicle
 
     from .metrics import EvaluationConstants, compute_metrics
     from .trace import trace_from_bag
-    trace = trace_from_bag(bag, spec.period_s)
+    trace = trace_from_bag(bag, spec.period_s, allow_partial=allow_partial)
     veh = load_vehicle(spec.vehicle_config or None)
     return trace, compute_metrics(trace, veh.battery.capacity_ah, nominal_voltage(veh),
                                   EvaluationConstants.load())
@@ -188,26 +195,69 @@ def nominal_voltage(vehicle) -> float:
     return float(vehicle.battery.ocv_s(EvaluationConstants.load().soc_ref))
 
 
+def check_inputs(args, drivers, strategies) -> str | None:
+    """Every user input of a run checked before any process starts (and before the output folder is made): the
+    arguments, and the configuration the nodes and the metrics will read (vehicle, cycle, drivers, controller
+    parameters, style model, evaluation constants). Returns the one-line problem, or None."""
+    import dataclasses
+    import math
+
+    from hev_powertrain.errors import ConfigError
+    t = args.t_end
+    if not math.isfinite(t) or t == 0:
+        return f'argument --t-end: got {t!r}, expected a number of seconds > 0, or < 0 for the whole cycle'
+    if args.seed < -1:
+        return f"argument --seed: got {args.seed}, expected an integer >= 0, or -1 for the driver's own seed"
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        return (f'argument --domain-id: got {args.domain_id}, expected an integer in [0, 232] (a ROS_DOMAIN_ID; '
+                '0..101 are safe on Linux)')
+    try:
+        from hev_ecms_controller.config import load_params
+        base = load_params()                                  # config/ecms_controller.yaml
+        for strat in strategies:
+            try:
+                dataclasses.replace(base, strategy=strat, lambda_style=args.lambda_style, s0=args.s0).validate(
+                    'hev-run arguments')
+            except ConfigError as exc:
+                opt = {'lambda_style': '--lambda', 's0': '--s0', 'strategy': '--strategy'}.get(exc.key)
+                if opt is None:
+                    raise
+                return f'argument {opt}: got {exc.got!r}, expected {exc.expected}'
+        from hev_plant_sim.cycle import load_cycle
+        from hev_plant_sim.drivers import driver_names
+        from hev_powertrain.config import load_vehicle
+        from hev_style_recognizer import model_io
+        from hev_style_recognizer.defaults import default_model_path
+
+        from .metrics import EvaluationConstants
+        known = driver_names()
+        bad = [d for d in drivers if d not in known]
+        if bad:
+            return f'unknown driver(s) {bad}; known: {", ".join(known)}'
+        vehicle = load_vehicle(args.vehicle or None)
+        load_cycle(args.cycle)
+        model_io.load(default_model_path())
+        EvaluationConstants.load(vehicle=vehicle)
+    except ValueError as exc:                                 # ConfigError and its family
+        return ' '.join(str(exc).split())
+    return None
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     drivers = args.driver or ['moderate-3']
     strategies = args.strategy or ['ecms', 'aecms_style']
     out = Path(args.out or Path('runs') / time.strftime('%Y%m%d-%H%M%S'))
-    if out.exists() and any(out.iterdir()):
-        print(f'hev-run: output folder {out} exists and is not empty; choose another with --out', file=sys.stderr)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        print(f'hev-run: output folder {out} exists and is not an empty directory; choose another with --out',
+              file=sys.stderr)
+        return 2
+    problem = check_inputs(args, drivers, strategies)
+    if problem:
+        print(f'hev-run: {problem}', file=sys.stderr)
         return 2
     out.mkdir(parents=True, exist_ok=True)
     domain_id = args.domain_id if args.domain_id is not None else _private_domain_id()
-    try:
-        from hev_plant_sim.drivers import driver_names
-        known = driver_names()
-        bad = [d for d in drivers if d not in known]
-        if bad:
-            print(f'hev-run: unknown driver(s) {bad}; known: {", ".join(known)}', file=sys.stderr)
-            return 2
-    except ValueError as exc:
-        print(f'hev-run: {exc}', file=sys.stderr)
-        return 2
     from .graph import GraphError
     from .report import write_report
     mode = 'in-process' if args.in_process else 'separate processes'
@@ -226,9 +276,11 @@ def main(argv=None) -> int:
                 trace, metrics = evaluate_bag(info['bag'], spec)
             except KeyboardInterrupt:
                 print('\nhev-run: interrupted; every node was stopped', file=sys.stderr)
+                _save_partial(out, results, spec, args)
                 return 130
             except (GraphError, ValueError) as exc:
                 print(f'\nhev-run: {spec.label} failed: {exc}', file=sys.stderr)
+                _save_partial(out, results, spec, args)
                 return 1
             metrics['wall_s'] = info['wall_s']
             metrics['real_time_factor'] = metrics['duration_s'] / info['wall_s'] if info['wall_s'] else None
@@ -238,6 +290,27 @@ def main(argv=None) -> int:
     write_report(out, results, figures=not args.no_figures, title='hev-run: the graph')
     print(f'hev-run: done in {time.monotonic() - t_all:.1f} s -> {out}/report.md, {out}/metrics.json')
     return 0
+
+
+def _save_partial(out: Path, results: list, spec: RunSpec, args) -> None:
+    """After a failed run: the metrics of what its bag holds (flagged partial) next to the finished runs', so a
+    crash loses no recorded data; the bag itself stays readable (the recorder finalises it on SIGINT, and a killed
+    recorder leaves a file the reader recovers up to its last complete chunk)."""
+    bag = out / 'bags' / spec.label
+    try:
+        trace, metrics = evaluate_bag(str(bag), spec, allow_partial=True)
+    except (ValueError, OSError) as exc:
+        print(f'hev-run: no metrics from the bag of {spec.label}: {exc}', file=sys.stderr)
+        trace = metrics = None
+    if metrics is not None:
+        metrics['partial'] = True
+        metrics.setdefault('partial_reason', 'the run failed before the end of the cycle')
+        results = [*results, {'spec': spec, 'metrics': metrics, 'trace': trace, 'bag': str(bag)}]
+        print(f'hev-run: {spec.label}: metrics of the partial bag ({metrics["duration_s"]:.1f} s recorded) flagged '
+              f'partial in {out}/metrics.json', file=sys.stderr)
+    if results:
+        from .report import write_report
+        write_report(out, results, figures=False, title='hev-run: the graph (failed: partial results)')
 
 
 def _json_default(o):

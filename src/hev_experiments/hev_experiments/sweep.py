@@ -104,22 +104,42 @@ def _num(file, key, v, lo, hi):
     return float(v)
 
 
+_SWEEP_KEYS = {'cycle', 'drivers', 'strategies', 'ecms_fixed_s', 'lambdas', 'style_soc_lambda', 'soc0', 'dp',
+               'hindsight'}
+_DP_KEYS = {'enabled', 'delta', 'boundary_line', 'demand_source', 'equal_soc', 'frontier_max_gap',
+            'frontier_max_bracket', 'max_solves', 'lambda_max_ef'}
+_HS_KEYS = {'enabled', 's_lo', 's_hi', 'soc_target', 'tol', 'max_runs'}
+
+
 def load_sweep_config(path=None) -> SweepConfig:
-    import yaml
+    from hev_powertrain.config import load_yaml
     from hev_powertrain.paths import config_path
     path = Path(path) if path else Path(config_path('sweep.yaml'))
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise SweepConfigError(path, 'sweep', '<unreadable>', f'a readable YAML file ({exc})')
-    if not isinstance(doc, dict) or not isinstance(doc.get('sweep'), dict):
-        raise SweepConfigError(path, 'sweep', doc if not isinstance(doc, dict) else doc.get('sweep'), 'a mapping')
+    doc = load_yaml(path, SweepConfigError, "a mapping with the key 'sweep'")    # safe loading only
+    for k in doc:
+        if k != 'sweep':
+            raise SweepConfigError(path, str(k), doc[k], "only the top-level key 'sweep'")
+    if not isinstance(doc.get('sweep'), dict):
+        raise SweepConfigError(path, 'sweep', doc.get('sweep', '<missing>'), 'a mapping')
     d = doc['sweep']
     dp = d.get('dp', {}) or {}
     hs = d.get('hindsight', {}) or {}
     for name, m in (('sweep.dp', dp), ('sweep.hindsight', hs)):
         if not isinstance(m, dict):
             raise SweepConfigError(path, name, m, 'a mapping')
+    # a misspelt key (lamdas) would otherwise silently leave the default in force
+    for where, m, allowed in (('sweep', d, _SWEEP_KEYS), ('sweep.dp', dp, _DP_KEYS), ('sweep.hindsight', hs, _HS_KEYS)):
+        for k in m:
+            if k not in allowed:
+                raise SweepConfigError(path, f'{where}.{k}', m[k], 'one of the keys ' + ', '.join(sorted(allowed)))
+    for key, m in (('sweep.dp.enabled', dp), ('sweep.hindsight.enabled', hs)):
+        if 'enabled' in m and not isinstance(m['enabled'], bool):
+            raise SweepConfigError(path, key, m['enabled'], 'true or false')
+    if 'cycle' in d and (not isinstance(d['cycle'], str) or not d['cycle']):
+        raise SweepConfigError(path, 'sweep.cycle', d['cycle'], 'a shipped cycle name or a CSV path')
+    for key in ('drivers', 'strategies'):
+        if isinstance(d.get(key), list) and not all(isinstance(x, str) for x in d[key]):
+            raise SweepConfigError(path, f'sweep.{key}', d[key], 'a list of names')
     c = SweepConfig()
     kw = {'source': str(path)}
     if 'cycle' in d:
@@ -1303,8 +1323,9 @@ def fig_xi_bars(out, metrics, drivers, variants, dp, hindsight):
                 vals.append(_get(metrics, d, n, 'xi_l_per_100km') or np.nan)
         ax.bar(x + i * w, vals, w, label=labels.get(n, n), color='k' if n == 'DP' else None)
     ax.set_xticks(x + w * (len(names) - 1) / 2, drivers)
-    lo = np.nanmin([_get(metrics, d, v.key, 'xi_l_per_100km') or np.nan for d in drivers for v in variants])
-    ax.set_ylim(0.9 * lo, None)
+    xis = np.array([_get(metrics, d, v.key, 'xi_l_per_100km') or np.nan for d in drivers for v in variants], float)
+    if np.isfinite(xis).any():       # a slice where the bus never moved has no ξ at all (distance 0)
+        ax.set_ylim(0.9 * np.nanmin(xis), None)
     ax.set(ylabel='ξ [L/100 km] (Eq. 33)', title='Equivalent fuel consumption per driver and strategy')
     ax.legend(fontsize=7, ncol=4)
     return _save(fig, out, 'xi_per_driver.png')
@@ -1644,8 +1665,12 @@ def config_from_args(args) -> SweepConfig:
         kw['equal_soc'] = args.equal_soc
     if args.cycle:
         kw['cycle'] = args.cycle
-    if args.t_end is not None and args.t_end > 0:
-        kw['t_end'] = float(args.t_end)
+    if args.t_end is not None:
+        if not math.isfinite(args.t_end) or args.t_end == 0:
+            raise SweepConfigError('command line', '--t-end', args.t_end,
+                                   'a number of seconds > 0, or < 0 for the whole cycle')
+        if args.t_end > 0:
+            kw['t_end'] = float(args.t_end)
     cfg = replace(cfg, **kw)
     validate_config(cfg)
     return cfg
@@ -1661,6 +1686,7 @@ def run_sweep(cfg: SweepConfig, out: Path, jobs: int = 2, figures: bool = True, 
         raise SweepConfigError('command line / config', 'drivers', bad, 'drivers of config/drivers.yaml: '
                                + ', '.join(known))
     load_cycle(cfg.cycle)              # a bad cycle fails here, not in every worker
+    _preflight()                       # ... and so does every other configuration file the workers read
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     # every run of the sweep reads ONE snapshot of the configuration (drivers, vehicle, style model, controller,
@@ -1680,6 +1706,21 @@ def run_sweep(cfg: SweepConfig, out: Path, jobs: int = 2, figures: bool = True, 
             os.environ.pop('HEV_CONFIG_DIR', None)
         else:
             os.environ['HEV_CONFIG_DIR'] = old_env
+
+
+def _preflight():
+    """Load (and so validate) the vehicle, controller parameters, style model and evaluation constants the workers
+    will use: a bad file is one ConfigError here, not a traceback in a worker after minutes of runs."""
+    from hev_ecms_controller.config import load_params
+    from hev_powertrain.config import load_vehicle
+    from hev_style_recognizer import model_io
+    from hev_style_recognizer.defaults import default_model_path
+
+    from .metrics import EvaluationConstants
+    vehicle = load_vehicle()
+    load_params()
+    model_io.load(default_model_path())
+    EvaluationConstants.load(vehicle=vehicle)
 
 
 def _run_sweep(cfg: SweepConfig, out: Path, jobs: int, figures: bool, progress: bool) -> dict:

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from hev_msgs_py import cdr
 from hev_msgs_py import convert as C
 from hev_msgs_py import topics as T
 from hev_msgs_py.data import VehicleMotion
@@ -81,40 +82,88 @@ class BagTraceError(ValueError):
     pass
 
 
-def trace_from_bag(path, period_s: float = 1.0) -> dict:
-    """The trace of a run recorded by hev-run / hev_bag_record (a bag directory or .mcap)."""
+def trace_from_bag(path, period_s: float = 1.0, allow_partial: bool = False) -> dict:
+    """The trace of a run recorded by hev-run / hev_bag_record (a bag directory or .mcap).
+
+    A bag that breaks (a recorder killed mid-run: the file is truncated, see hev_bag_tools.bag_reader) or lacks
+    some messages of its last steps is an error, unless ``allow_partial``: then the trace is the longest prefix of
+    complete plant steps (observations and the controller's answers), and ``trace['partial']`` says why and how
+    much was kept (``None`` for a complete bag). Metrics of such a trace are flagged partial.
+    """
     from hev_bag_tools.bag_reader import BagReader
-    reader = BagReader(path)
+    from hev_bag_tools.errors import BagError
+    try:
+        reader = BagReader(path)
+    except BagError as exc:
+        raise BagTraceError(str(exc)) from None
     per_stamp: dict[int, dict] = {}
-    wanted = {T.PEDAL: C.pedal_from_msg, T.ODOM: C.motion_from_msgs, T.ACCEL: lambda m: C.from_msg(T.ACCEL, m), T.BATTERY: C.battery_from_msg,
-              T.POWERTRAIN: C.powertrain_from_msg, T.PLANT_DIAGNOSTICS: C.diagnostics_from_msg}
+    # serialized messages read with hev_msgs_py.cdr: the records of the convert readers, 10x faster than rclpy's
+    # deserializer (a full CCBC bag: ~660 000 messages, measured 19 s -> 6 s)
+    wanted = {T.PEDAL: cdr.pedal, T.ODOM: cdr.odom_motion, T.ACCEL: cdr.accel_motion, T.BATTERY: cdr.battery,
+              T.POWERTRAIN: cdr.powertrain, T.PLANT_DIAGNOSTICS: cdr.diagnostics}
     cmds, efs, modes, ests = [], [], [], []
     topics = [*wanted, T.TORQUE_CMD, T.EQUIVALENCE_FACTOR, T.MODE, T.STYLE_ESTIMATE]
-    for topic, msg, _log, _pub in reader.read_messages(topics=[t for t in topics if t in reader.topics]):
-        if topic in wanted:
-            rec = wanted[topic](msg)
-            per_stamp.setdefault(rec.stamp_ns, {})[topic] = rec
-        elif topic == T.TORQUE_CMD:
-            cmds.append(C.command_from_msg(msg).stamp_ns)
-        elif topic == T.EQUIVALENCE_FACTOR:
-            efs.append(msg.data)
-        elif topic == T.MODE:
-            modes.append(msg.data)
-        else:
-            ests.append(C.style_estimate_from_msg(msg))
+    sel = [t for t in topics if t in reader.topics]
+    try:
+        reader.check_types(sel)
+        expected = {t: T.spec(t).type_name for t in sel}
+        wrong = {t: reader.type_name(t) for t in sel if reader.type_name(t) != expected[t]}
+        if wrong:
+            raise BagTraceError(f'{path}: ' + '; '.join(f'{t} has type {ty!r}, expected {expected[t]!r}'
+                                                        for t, ty in sorted(wrong.items())) +
+                                ' (the hev_msgs_py topic contract)')
+        for m in reader.messages(sel, raise_on_error=not allow_partial):
+            topic, raw = m.topic, m.data
+            reader_fn = wanted.get(topic)
+            if reader_fn is not None:
+                rec = reader_fn(raw)
+                per_stamp.setdefault(rec.stamp_ns, {})[topic] = rec
+            elif topic == T.TORQUE_CMD:
+                cmds.append(cdr.command(raw).stamp_ns)
+            elif topic == T.EQUIVALENCE_FACTOR:
+                efs.append(cdr.float64(raw))
+            elif topic == T.MODE:
+                modes.append(cdr.uint8(raw))
+            else:
+                ests.append(C.style_estimate_from_msg(cdr._full(raw, T.spec(topic).type_name)))
+    except BagError as exc:
+        raise BagTraceError(f'{exc}; to evaluate what was recorded, allow a partial bag (hev-eval --partial)'
+                            ) from None
     stamps = sorted(per_stamp)
-    incomplete = [s for s in stamps if len(per_stamp[s]) < len(wanted)]
-    if incomplete:
-        raise BagTraceError(f'{path}: {len(incomplete)} plant steps lack some of {sorted(wanted)} '
-                            f'(first at t={incomplete[0] / 1e9:.2f} s): the bag is incomplete')
     if not stamps:
         raise BagTraceError(f'{path}: no plant observations in the bag')
-    dt = (stamps[1] - stamps[0]) / 1e9 if len(stamps) > 1 else math.nan
+    problems = []
+    if reader.error is not None:
+        problems.append(str(reader.error))
+    incomplete = [s for s in stamps if len(per_stamp[s]) < len(wanted)]
+    n_ctl = min(len(cmds), len(efs), len(modes))
+    if incomplete:
+        if not allow_partial:
+            raise BagTraceError(f'{path}: {len(incomplete)} plant steps lack some of {sorted(wanted)} '
+                                f'(first at t={incomplete[0] / 1e9:.2f} s): the bag is incomplete')
+        problems.append(f'{len(incomplete)} plant steps lack some topics (first at t={incomplete[0] / 1e9:.2f} s)')
+        stamps = stamps[:stamps.index(incomplete[0])]
     if len(efs) != len(cmds) or len(modes) != len(cmds):
-        raise BagTraceError(f'{path}: {len(cmds)} torque commands but {len(efs)} EF and {len(modes)} mode messages')
+        if not allow_partial:
+            raise BagTraceError(f'{path}: {len(cmds)} torque commands but {len(efs)} EF and {len(modes)} mode '
+                                'messages')
+        problems.append(f'{len(cmds)} torque commands, {len(efs)} EF and {len(modes)} mode messages')
+    if allow_partial and len(stamps) > n_ctl + 1:
+        problems.append(f'{len(stamps)} plant observations but only {n_ctl} complete controller answers')
+        stamps = stamps[:n_ctl + 1]
+    if len(stamps) < 2:
+        raise BagTraceError(f'{path}: fewer than 2 complete plant steps readable' +
+                            (f' ({"; ".join(problems)})' if problems else ''))
+    dt = (stamps[1] - stamps[0]) / 1e9
+
     def motion(s):
         o, a = per_stamp[s][T.ODOM], per_stamp[s][T.ACCEL]
         return VehicleMotion(s, o.speed, a.accel, o.distance)
     obs = [(per_stamp[s][T.PEDAL], motion(s), per_stamp[s][T.BATTERY], per_stamp[s][T.POWERTRAIN],
             per_stamp[s][T.PLANT_DIAGNOSTICS]) for s in stamps]
-    return build_trace(obs, list(zip(efs, modes)), ests, dt, period_s)
+    tr = build_trace(obs, list(zip(efs, modes)), [e for e in ests if e.stamp_ns <= stamps[-1]], dt, period_s)
+    tr['partial'] = None
+    if problems:
+        tr['partial'] = {'reason': '; '.join(problems), 'steps_kept': len(stamps) - 1,
+                         't_end_s': stamps[-1] / 1e9}
+    return tr

@@ -14,7 +14,7 @@
     <param name="strategy" value="$(var strategy)"/>
     <param name="lambda_style" value="$(var lambda_style)"/>
     <param name="time_mode" value="$(var time_mode)"/>
-    <param name="wait_for_nodes" value="hev_bag_record"/>
+    <param name="wait_for_nodes" value="style_recognizer,hev_bag_record"/>
   </node>
   <node pkg="hev_style_recognizer" exec="style_recognizer" name="style_recognizer" output="screen">
     <param from="$(find-pkg-share hev_style_recognizer)/config/style_recognizer.yaml"/>

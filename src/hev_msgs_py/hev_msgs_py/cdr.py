@@ -98,3 +98,196 @@ def accel_motion(raw: bytes) -> VehicleMotion:
         return VehicleMotion(m.header.stamp.sec * NS_PER_S + m.header.stamp.nanosec, math.nan, m.accel.linear.x,
                              math.nan)
     return VehicleMotion(stamp_ns(raw), math.nan, _F64.unpack_from(raw, len(raw) - 48)[0], math.nan)
+
+
+# --- variable-layout messages: BatteryState, JointState, DiagnosticArray, scalars -------------------------------
+# Read field by field from the CDR stream (little-endian plain CDR, alignment relative to the payload after the
+# 4-byte encapsulation), giving exactly the records of the hev_msgs_py.convert readers (float32 fields as the Python
+# float of the float32 value, as rclpy gives them). Measured per message (bag of a full CCBC run, rclpy
+# deserialize + convert vs these): Odometry 84 -> 2 us, DiagnosticArray 68 -> 9 us, BatteryState 27 -> 2 us,
+# JointState 23-25 -> 3 us. Anything else than LE plain CDR, or a buffer that ends early, takes the full
+# deserializer (which raises ValueError for a malformed message); test/msgs/test_cdr.py checks both paths agree.
+class _Stream:
+    __slots__ = ('raw', 'off')
+
+    def __init__(self, raw: bytes, off: int):
+        self.raw = raw
+        self.off = off
+
+    def align(self, k: int):
+        self.off = 4 + ((self.off - 4 + k - 1) // k) * k
+
+    def u32(self) -> int:
+        self.align(4)
+        v = _U32.unpack_from(self.raw, self.off)[0]
+        self.off += 4
+        return v
+
+    def string(self) -> str:
+        n = self.u32()                              # length including the terminating NUL
+        if n == 0 or self.off + n > len(self.raw):
+            raise ValueError(f'bad string length {n}')
+        s = self.raw[self.off:self.off + n - 1].decode('utf-8')
+        self.off += n
+        return s
+
+    def f64s(self) -> tuple:
+        n = self.u32()
+        if n:
+            self.align(8)
+        if self.off + 8 * n > len(self.raw):
+            raise ValueError(f'float64[{n}] runs past the end')
+        v = struct.unpack_from(f'<{n}d', self.raw, self.off)
+        self.off += 8 * n
+        return v
+
+
+def _full(raw: bytes, type_name: str):
+    """The message object of ``raw`` by rclpy's deserializer (ValueError if it cannot be read)."""
+    from rclpy.serialization import deserialize_message
+
+    from .topics import msg_class
+    try:
+        return deserialize_message(raw, msg_class(type_name))
+    except Exception as exc:  # noqa: BLE001 - whatever the deserializer raises, the caller gets a ValueError
+        raise ValueError(f'malformed {type_name} ({len(raw)} bytes): {exc}') from None
+
+
+_F32X7 = struct.Struct('<7f')
+
+
+def battery(raw: bytes):
+    """convert.battery_from_msg of a serialized sensor_msgs/BatteryState."""
+    from .data import BatterySample
+    try:
+        if raw[:2] != _CDR_LE:
+            raise ValueError('not little-endian CDR')
+        off = _align(_after_header(raw), 4)
+        voltage, _temp, current, _charge, capacity, _design, percentage = _F32X7.unpack_from(raw, off)
+        return BatterySample(stamp_ns(raw), percentage, voltage, -current, capacity)
+    except (struct.error, ValueError):
+        from .convert import battery_from_msg
+        return battery_from_msg(_full(raw, 'sensor_msgs/msg/BatteryState'))
+
+
+class _Joints:
+    """The fields of a JointState the contract's readers use (quacks like the message for convert._joints)."""
+    __slots__ = ('header', 'name', 'position', 'velocity', 'effort')
+
+
+def _joint_state(raw: bytes):
+    if raw[:2] != _CDR_LE:
+        raise ValueError('not little-endian CDR')
+    s = _Stream(raw, _after_header(raw))
+    n = s.u32()
+    if n > 64:
+        raise ValueError(f'{n} joint names')
+    j = _Joints()
+    j.name = [s.string() for _ in range(n)]
+    j.position = s.f64s()
+    j.velocity = s.f64s()
+    j.effort = s.f64s()
+    return j
+
+
+def powertrain(raw: bytes, nonfinite_gear: float | None = None):
+    """convert.powertrain_from_msg of a serialized sensor_msgs/JointState (the powertrain state).
+    ``nonfinite_gear``: the gear position to read instead of a NaN/inf one (else ValueError/OverflowError)."""
+    from . import convert as C
+    from .data import PowertrainSample
+    from .topics import POWERTRAIN, POWERTRAIN_JOINTS
+    try:
+        j = _joint_state(raw)
+    except (struct.error, ValueError, UnicodeDecodeError):
+        j = _full(raw, 'sensor_msgs/msg/JointState')
+    pos, vel, eff = C._joints(j, POWERTRAIN, POWERTRAIN_JOINTS)
+    if nonfinite_gear is not None and not math.isfinite(pos[3]):
+        pos = (*pos[:3], nonfinite_gear)
+    if len(vel) < 3:
+        raise C.ContractError(f'{POWERTRAIN}: JointState.velocity must have 4 entries')
+    return PowertrainSample(stamp_ns(raw), int(round(pos[3])), pos[0] > 0.5, vel[0], eff[0], vel[1], eff[1], vel[2],
+                            eff[2])
+
+
+def command(raw: bytes):
+    """convert.command_from_msg of a serialized sensor_msgs/JointState (the torque command)."""
+    from . import convert as C
+    from .data import TorqueCommand
+    from .topics import COMMAND_JOINTS, TORQUE_CMD
+    try:
+        j = _joint_state(raw)
+    except (struct.error, ValueError, UnicodeDecodeError):
+        return C.command_from_msg(_full(raw, 'sensor_msgs/msg/JointState'))
+    pos, _vel, eff = C._joints(j, TORQUE_CMD, COMMAND_JOINTS)
+    return TorqueCommand(stamp_ns(raw), eff[0], eff[1], eff[2], pos[0] > 0.5)
+
+
+class _KV:
+    __slots__ = ('key', 'value')
+
+
+class _Status:
+    __slots__ = ('level', 'name', 'message', 'hardware_id', 'values')
+
+
+class _Array:
+    __slots__ = ('header', 'status')
+
+
+def diagnostics(raw: bytes):
+    """convert.diagnostics_from_msg of a serialized diagnostic_msgs/DiagnosticArray."""
+    from . import convert as C
+    try:
+        if raw[:2] != _CDR_LE:
+            raise ValueError('not little-endian CDR')
+        s = _Stream(raw, _after_header(raw))
+        n = s.u32()
+        if n > 1024:
+            raise ValueError(f'{n} statuses')
+        arr = _Array()
+        arr.status = []
+        for _ in range(n):
+            st = _Status()
+            st.level = raw[s.off]
+            s.off += 1
+            st.name, st.message, st.hardware_id = s.string(), s.string(), s.string()
+            m = s.u32()
+            if m > 4096:
+                raise ValueError(f'{m} key/values')
+            st.values = []
+            for _ in range(m):
+                kv = _KV()
+                kv.key, kv.value = s.string(), s.string()
+                st.values.append(kv)
+            arr.status.append(st)
+    except (struct.error, ValueError, UnicodeDecodeError, IndexError):
+        return C.diagnostics_from_msg(_full(raw, 'diagnostic_msgs/msg/DiagnosticArray'))
+    arr.header = _StampOnly(stamp_ns(raw))
+    return C.diagnostics_from_msg(arr)
+
+
+class _StampOnly:
+    """A header whose stamp convert.stamp_ns can read."""
+    __slots__ = ('stamp',)
+
+    class _T:
+        __slots__ = ('sec', 'nanosec')
+
+    def __init__(self, ns: int):
+        t = self._T()
+        t.sec, t.nanosec = divmod(ns, NS_PER_S)
+        self.stamp = t
+
+
+def float64(raw: bytes) -> float:
+    """std_msgs/Float64.data (at payload offset 0: no padding)."""
+    if raw[:2] != _CDR_LE or len(raw) < 12:
+        return float(_full(raw, 'std_msgs/msg/Float64').data)
+    return _F64.unpack_from(raw, 4)[0]
+
+
+def uint8(raw: bytes) -> int:
+    """std_msgs/UInt8.data (or Int8: the same single byte, signed with ``signed=True``)."""
+    if len(raw) < 5:
+        raise ValueError(f'malformed 1-byte message ({len(raw)} bytes)')
+    return raw[4]

@@ -32,6 +32,12 @@ __all__ = ['Cycle', 'CycleError', 'load_cycle', 'read_cycle_csv', 'cycle_path']
 
 KMH = 1.0 / 3.6  # km/h -> m/s
 HEADER = ('time_s', 'speed_kmh')
+#: Plausibility bounds of a drive cycle (ours). A road vehicle's cycle never exceeds 200 km/h (the fastest public
+#: cycles, WLTC class 3 / US06, peak at 131 / 129 km/h; a city bus at ~80); a larger value is a unit or column
+#: mistake. 86 400 s (one day; the CCBC lasts 1314 s) catches times in ms instead of s -- a run of such a cycle
+#: would take billions of 20 ms plant steps.
+MAX_SPEED_KMH = 200.0
+MAX_DURATION_S = 86_400.0
 
 
 class CycleError(ConfigError):
@@ -81,6 +87,13 @@ class Cycle:
         if np.any(v < 0.0):
             i = int(np.argmax(v < 0.0))
             raise CycleError(f'{where}: sample {i}: speed {v[i]!r} m/s is negative (expected >= 0)', file=where)
+        if np.any(v > MAX_SPEED_KMH * KMH):
+            i = int(np.argmax(v > MAX_SPEED_KMH * KMH))
+            raise CycleError(f'{where}: sample {i}: speed {v[i]!r} m/s is above {MAX_SPEED_KMH:g} km/h (expected a '
+                             f'road-vehicle speed)', file=where)
+        if t[-1] - t[0] > MAX_DURATION_S:
+            raise CycleError(f'{where}: the cycle lasts {t[-1] - t[0]!r} s (expected at most {MAX_DURATION_S:g} s, '
+                             f'one day; are the times in ms instead of s?)', file=where)
         t = t - t[0]
         d = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))))
         for a in (t, v, d):
@@ -212,19 +225,28 @@ def read_cycle_csv(path, name=None) -> Cycle:
         except ValueError:
             raise CycleError(f'{path}:{lineno}: not a number in {line!r}', file=path, line=lineno) from None
         if not (math.isfinite(t) and math.isfinite(v)):
-            raise CycleError(f'{path}:{lineno}: values must be finite, got {line!r}', file=path, line=lineno)
+            raise CycleError(f'{path}:{lineno}: values must be finite, got {line!r} (expected numbers, no '
+                             f'NaN/inf)', file=path, line=lineno)
         if v < 0.0:
             raise CycleError(f'{path}:{lineno}: speed_kmh {v!r} is negative (expected >= 0)', file=path, line=lineno)
+        if v > MAX_SPEED_KMH:
+            raise CycleError(f'{path}:{lineno}: speed_kmh {v!r} is above {MAX_SPEED_KMH:g} (expected a road-vehicle '
+                             f'speed in km/h, 0..{MAX_SPEED_KMH:g})', file=path, line=lineno)
         if last_t is not None and t <= last_t:
             raise CycleError(f'{path}:{lineno}: time_s {t!r} is not after {last_t!r} on line '
                              f'{last_line} (time must increase strictly)', file=path, line=lineno)
+        if times and t - times[0] > MAX_DURATION_S:
+            raise CycleError(f'{path}:{lineno}: time_s {t!r} is {t - times[0]!r} s after the first sample '
+                             f'(expected a cycle of at most {MAX_DURATION_S:g} s, one day; are the times in ms '
+                             f'instead of s?)', file=path, line=lineno)
         times.append(t)
         speeds.append(v * KMH)
         last_t, last_line = t, lineno
     if not header_seen:
         raise CycleError(f'{path}: no header row "time_s,speed_kmh" (file is empty or all comments)', file=path)
     if len(times) < 2:
-        raise CycleError(f'{path}: a cycle needs at least 2 samples, got {len(times)}', file=path)
+        raise CycleError(f'{path}: a cycle needs at least 2 samples, got {len(times)} (expected >= 2 rows '
+                         f'"<time_s>,<speed_kmh>" after the header)', file=path)
     return Cycle(times, speeds, name=name, source=path, t_start_s=times[0])
 
 

@@ -31,7 +31,7 @@ import math
 import os
 from dataclasses import MISSING, fields
 
-import yaml
+from hev_powertrain.config import load_yaml
 from hev_powertrain.errors import ConfigError
 from hev_powertrain.paths import config_path
 
@@ -180,14 +180,8 @@ def _parse_schedule(file, key, value):
 def load_drivers_config(path=None):
     """Parse and validate the whole drivers file; returns {name: Driver} (sorted by name)."""
     path = os.fspath(path) if path is not None else os.fspath(config_path(DRIVERS_FILE))
-    try:
-        with open(path, encoding='utf-8') as fh:
-            doc = yaml.safe_load(fh)
-    except OSError as exc:
-        raise _err(path, '', path, f'a readable YAML file ({exc.strerror or exc})') from None
-    except yaml.YAMLError as exc:
-        raise _err(path, '', str(exc).replace('\n', ' '), 'valid YAML') from None
-    _mapping(path, '', doc)
+    # safe loading only (data, never code); unreadable file / YAML error / non-mapping top -> DriverConfigError
+    doc = load_yaml(path, DriverConfigError, "a mapping with 'styles', 'defaults' and 'drivers'")
     _unknown(path, '', doc, {'styles', 'defaults', 'drivers'})
     styles_raw = _mapping(path, 'styles', doc.get('styles'))
     _unknown(path, 'styles', styles_raw, STYLE_LABELS)

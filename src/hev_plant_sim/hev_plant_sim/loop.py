@@ -46,8 +46,16 @@ class PlantLoop:
 
     def __init__(self, vehicle, cycle, driver, dt: float = 0.02, soc0: float = 0.6, t_end: float | None = None,
                  plant_kwargs: dict | None = None):
-        if not (isinstance(dt, (int, float)) and 1e-4 <= dt <= 1.0):
+        if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and 1e-4 <= dt <= 1.0):
             raise ValueError(f'plant step dt: got {dt!r}, expected a number of seconds in [1e-4, 1]')
+        bat = vehicle.battery
+        if isinstance(soc0, bool) or not (isinstance(soc0, (int, float)) and bat.soc_min <= soc0 <= bat.soc_max):
+            raise ValueError(f'initial SoC soc0: got {soc0!r}, expected a number in the battery operating window '
+                             f'[{bat.soc_min:g}, {bat.soc_max:g}] of {getattr(vehicle, "source", "the vehicle")}')
+        if t_end is not None and (isinstance(t_end, bool) or not isinstance(t_end, (int, float))
+                                  or not math.isfinite(t_end) or t_end == 0):
+            raise ValueError(f't_end: got {t_end!r}, expected a number of seconds > 0 (or < 0 / None for the whole '
+                             'cycle)')
         self.vehicle = vehicle
         self.cycle = cycle
         self.driver = driver

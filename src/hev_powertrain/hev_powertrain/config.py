@@ -14,8 +14,13 @@ expected):
   (rows = x = speed, columns = y = torque).
 * Axes must be finite and strictly increasing; table values finite (no NaN) and within physical ranges;
   shapes must match the axes. Tables are resampled onto uniform grids after validation.
+* Unknown keys at the top level and in every section are errors (a typo never silently leaves a value out);
+  ``calibration`` blocks and ``name`` are allowed.
+* The file is data, never code: it is read with ``yaml.safe_load`` (a ``!!python/...`` tag is refused with a
+  ConfigError, see :func:`yaml_error`); every other YAML of the project uses :func:`load_yaml` too.
 """
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +36,8 @@ from .paths import config_path
 from .pedal import PedalMap
 from .vehicle import Vehicle
 
-__all__ = ['ConfigError', 'ConfigNotFoundError', 'load_vehicle', 'load_yaml', 'DEFAULT_VEHICLE']
+__all__ = ['ConfigError', 'ConfigNotFoundError', 'load_vehicle', 'load_yaml', 'safe_load_text', 'yaml_error',
+           'DEFAULT_VEHICLE']
 
 DEFAULT_VEHICLE = 'vehicles/city_bus_18t.yaml'
 _RPM2RADS = math.pi / 30.0
@@ -61,6 +67,7 @@ class _Ctx:
     def __init__(self, file):
         self.file = Path(file)
         self.dir = self.file.parent
+        self.used = set()          # dotted keys read by the builders (for the unknown-key check)
 
     def err(self, key, got, expected):
         return ConfigError(self.file, key, got, expected)
@@ -71,6 +78,7 @@ class _Ctx:
         walked = []
         for part in dotted.split('.'):
             walked.append(part)
+            self.used.add('.'.join(walked))
             if not isinstance(cur, dict):
                 raise self.err('.'.join(walked[:-1]), type(cur).__name__, 'a mapping')
             if part not in cur:
@@ -90,12 +98,13 @@ class _Ctx:
             raise self.err(dotted + '.value', _MISSING, f"{{value: <number>, unit: '{unit}'}}")
         self.check_unit(q.get('unit'), dotted + '.unit', unit)
         v = q['value']
+        u = '' if _norm_unit(unit) == '1' else f' {unit}'       # dimensionless: no unit after the range
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise self.err(dotted + '.value', v, f'a number in {unit}')
+            raise self.err(dotted + '.value', v, f'a finite number in {_rng(lo, hi, lo_open, hi_open)}{u}')
         v = float(v)
         ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
         if not ok:
-            raise self.err(dotted + '.value', v, f'a finite number in {_rng(lo, hi, lo_open, hi_open)} {unit}')
+            raise self.err(dotted + '.value', v, f'a finite number in {_rng(lo, hi, lo_open, hi_open)}{u}')
         return v
 
     def vector(self, root, dotted, unit, lo=-math.inf, hi=math.inf):
@@ -156,20 +165,74 @@ def _rng(lo, hi, lo_open, hi_open):
     return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
 
 
-def load_yaml(path):
-    """Read a YAML mapping; syntax errors and non-mapping tops become ConfigError."""
+def yaml_error(file, exc, error=ConfigError):
+    """The ConfigError (or ``error`` subclass) for a YAML file that safe loading rejects.
+
+    Config files are data, never code: every YAML of the project is read with ``yaml.safe_load``, which refuses
+    language-specific tags (``!!python/object/apply:...``) with a ConstructorError; that gets its own message."""
+    problem = getattr(exc, 'problem', None) or ' '.join(str(exc).split())
+    mark = getattr(exc, 'problem_mark', None)
+    where = f' on line {mark.line + 1}, column {mark.column + 1}' if mark is not None else ''
+    if isinstance(exc, yaml.constructor.ConstructorError):
+        m = re.search(r"tag '([^']+)'", problem)
+        tag = m.group(1).replace('tag:yaml.org,2002:', '!!') if m else problem
+        return error(file, '<yaml>', f'the tag {tag}{where}',
+                     'plain YAML data (tags such as !!python/... are refused: configuration files are loaded with '
+                     'yaml.safe_load, never run as code)')
+    return error(file, '<yaml>', f'{problem}{where}', 'valid YAML')
+
+
+def safe_load_text(text, file, error=ConfigError):
+    """``yaml.safe_load(text)``; any YAML error becomes ``error(file, '<yaml>', ...)`` (see :func:`yaml_error`)."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise yaml_error(file, exc, error) from None
+
+
+def load_yaml(path, error=ConfigError, what='a mapping'):
+    """Read a YAML mapping; unreadable files, syntax errors, refused tags and non-mapping tops become
+    ConfigError (or the ``error`` subclass)."""
     p = Path(path)
+    if p.is_dir():
+        raise error(p, '<file>', 'a directory', 'a YAML file')
     try:
         text = p.read_text(encoding='utf-8')
     except OSError as exc:
-        raise ConfigNotFoundError(p, '<file>', str(p), f'a readable YAML file ({exc.strerror})') from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(p, '<yaml>', str(exc).replace('\n', ' '), 'valid YAML') from None
+        cls = ConfigNotFoundError if error is ConfigError else error
+        raise cls(p, '<file>', str(p), f'a readable YAML file ({exc.strerror})') from None
+    except UnicodeDecodeError as exc:
+        raise error(p, '<file>', f'undecodable byte at offset {exc.start}', 'a UTF-8 text (YAML) file') from None
+    data = safe_load_text(text, p, error)
     if not isinstance(data, dict):
-        raise ConfigError(p, '<top level>', type(data).__name__, 'a mapping')
+        raise error(p, '<top level>', 'an empty file' if data is None else f'a {type(data).__name__}', what)
     return data
+
+
+# keys the builders do not read but that belong in a vehicle file (the calibration generator's input, a name)
+_EXTRA_KEYS = {'schema_version', 'name', 'engine.calibration', 'motor.calibration',
+               'engine.no_load_fuel'}   # read only when the fuel table has no zero-torque column
+
+
+def _check_unknown_keys(c, d):
+    """A key the loader does not know (a typo such as ``body.mas``) is an error, not silently ignored: at the top
+    level and in every section (the tables' own keys are checked where they are read)."""
+    for k in d:
+        k = str(k)
+        if k not in c.used and k not in _EXTRA_KEYS:
+            known = sorted({u.split('.')[0] for u in c.used} | {x for x in _EXTRA_KEYS if '.' not in x})
+            raise c.err(k, d[k] if not isinstance(d[k], dict) else '{...}',
+                        'one of the known top-level keys: ' + ', '.join(known))
+        sec = d[k]
+        if not isinstance(sec, dict) or k not in c.used:
+            continue
+        for sk in sec:
+            dotted = f'{k}.{sk}'
+            if dotted not in c.used and dotted not in _EXTRA_KEYS:
+                known = sorted({u.split('.')[1] for u in c.used if u.startswith(k + '.') and u.count('.') >= 1}
+                               | {x.split('.')[1] for x in _EXTRA_KEYS if x.startswith(k + '.')})
+                raise c.err(dotted, sec[sk] if not isinstance(sec[sk], dict) else '{...}',
+                            f"one of the known keys of '{k}': " + ', '.join(known))
 
 
 # ------------------------------------------------------------------------------------------------ builders
@@ -367,5 +430,6 @@ def load_vehicle(path=None):
     n_launch = c.quantity(d, 'pedal.launch_speed', 'rpm', 0, 5000, lo_open=True)
     a_brk = c.quantity(d, 'pedal.max_brake_deceleration', 'm/s^2', 0, 15, lo_open=True)
     pedal = PedalMap(engine, motor, driveline, body['mass_kg'], body['wheel_radius_m'], n_launch, a_brk)
+    _check_unknown_keys(c, d)
     return Vehicle(**body, engine=engine, motor=motor, battery=battery, driveline=driveline, shift=shift,
                    pedal=pedal, source=str(path), name=str(d.get('name', path.stem)))

@@ -17,6 +17,13 @@ class ConfigError(ValueError):
         self.expected = str(expected)
         super().__init__(f"{self.file}: key '{self.key}': got {_short(got)}, expected {self.expected}")
 
+    def __reduce__(self):
+        # picklable whatever a subclass's __init__ takes: a ConfigError raised in a worker process (hev-sweep's
+        # process pool) reaches the parent intact instead of breaking the pool
+        if type(self).__init__ is ConfigError.__init__:
+            return type(self), (self.file, self.key, self.got, self.expected)
+        return _restore, (type(self), str(self), dict(self.__dict__))
+
 
 class ConfigNotFoundError(ConfigError, FileNotFoundError):
     """A configuration file could not be located (see :func:`hev_powertrain.paths.config_path`)."""
@@ -25,6 +32,13 @@ class ConfigNotFoundError(ConfigError, FileNotFoundError):
 class BatteryLimitError(RuntimeError):
     """The battery was driven outside its physical range (SoC outside [0, 1], power beyond the Rint maximum)
     or, when the caller asks for it, outside its configured operating SoC window."""
+
+
+def _restore(cls, message, state):
+    e = cls.__new__(cls)
+    Exception.__init__(e, message)
+    e.__dict__.update(state)
+    return e
 
 
 def _short(value, limit=120):

@@ -34,13 +34,23 @@ VERSION = 1
 _CLASS_NAMES = ('moderate', 'aggressive')   # index = label (0 = moderate, 1 = aggressive)
 
 
-class ModelFileError(ValueError):
-    """A style-model file cannot be used; the message names the file and the problem."""
+try:  # one exception family for every user-facing configuration mistake (PLAN.md)
+    from hev_powertrain.errors import ConfigError as _Base
+except ImportError:  # pragma: no cover - hev_powertrain not installed
+    _Base = ValueError
 
-    def __init__(self, path, problem):
-        self.path = str(path)
+
+class ModelFileError(_Base):
+    """A style-model file cannot be used; the message names the file and the problem.
+
+    A :class:`hev_powertrain.errors.ConfigError` (hence a ValueError), with the free-form message
+    ``"<file>: <problem>"``; ``key`` is the offending key when there is one."""
+
+    def __init__(self, path, problem, key=''):
+        self.path = self.file = str(path)
         self.problem = problem
-        super().__init__(f'{self.path}: {problem}')
+        self.key, self.got, self.expected = key, None, ''
+        ValueError.__init__(self, f'{self.path}: {problem}')
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -127,7 +137,8 @@ def _get(d, key, path, where=''):
     if not isinstance(d, dict):
         raise ModelFileError(path, f"'{where or 'top level'}' must be an object, got {type(d).__name__}")
     if key not in d:
-        raise ModelFileError(path, f"missing key '{where + '.' if where else ''}{key}'")
+        raise ModelFileError(path, f"missing key '{where + '.' if where else ''}{key}' (expected every key of a "
+                                   f"{SCHEMA} version {VERSION} file, as hev-style-train writes it)")
     return d[key]
 
 
@@ -140,11 +151,11 @@ def _array(value, shape, path, key, *, positive=False, nonneg=False):
     if a.shape != tuple(shape):
         raise ModelFileError(path, f"key '{key}': expected shape {tuple(shape)}, got {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ModelFileError(path, f"key '{key}': contains non-finite values")
+        raise ModelFileError(path, f"key '{key}': got non-finite values (NaN/inf), expected finite numbers")
     if positive and not np.all(a > 0):
         raise ModelFileError(path, f"key '{key}': all values must be > 0, got {a.ravel()[:6].tolist()}")
     if nonneg and not np.all(a >= 0):
-        raise ModelFileError(path, f"key '{key}': all values must be >= 0")
+        raise ModelFileError(path, f"key '{key}': got {float(a.min())!r}, expected values >= 0")
     return a
 
 
@@ -161,7 +172,8 @@ def from_dict(d, path='<dict>') -> StyleRecognizer:
         raise ModelFileError(path, f"key 'schema': got {schema!r}, expected {SCHEMA!r}")
     version = _get(d, 'version', path)
     if version != VERSION or isinstance(version, bool):
-        raise ModelFileError(path, f"key 'version': got {version!r}, this code reads version {VERSION}")
+        raise ModelFileError(path, f"key 'version': got {version!r}, expected {VERSION} (the version this code "
+                                   f"reads; retrain with hev-style-train)")
     feats = _get(d, 'features', path)
     if (not isinstance(feats, list) or not feats or not all(isinstance(f, str) and f for f in feats)
             or len(set(feats)) != len(feats)):
@@ -239,7 +251,8 @@ def loads(text: str, path='<string>') -> StyleRecognizer:
     try:
         d = json.loads(text, parse_constant=_reject_constant)
     except ValueError as exc:   # json.JSONDecodeError is a ValueError, and so is _reject_constant's
-        raise ModelFileError(path, f'not valid JSON: {exc}') from None
+        raise ModelFileError(path, f'not valid JSON: {exc}; expected a style model JSON written by '
+                                   f'hev-style-train (is the file truncated?)') from None
     return from_dict(d, path)
 
 

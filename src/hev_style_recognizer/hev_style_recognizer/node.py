@@ -9,8 +9,11 @@ Parameters (config/style_recognizer.yaml documents each): ``model_file``, ``peri
 ``features``, ``time_source`` ('stamp': periods from the message stamps -- simulation time, deterministic in
 lockstep; 'wall': the system clock, a timer closes the periods and samples belong to the period of their
 receipt), and ``wait_for_nodes`` (HevNode: outputs are held back until those nodes are matched).
-Invalid samples (NaN/inf, out of range, stale stamps) are dropped by the tracker and reported by a warning at
-most every 5 s.  A bad parameter or model file raises ValueError (run_node: one-line error, exit status 2).
+Invalid samples (NaN/inf, out of range, stale stamps) are dropped by the tracker; messages the join cannot use
+(repeated or past stamps, stamps far in the future, a flood of incomplete stamps: see ``StampJoin``) and malformed
+messages are dropped before it.  Each kind of rejection is counted in ``rejections`` and logged at once, then at
+most every 5 s per kind (``RejectionLog``).  A bad parameter or model file raises ValueError (run_node: one-line
+error, exit status 2).
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ from rclpy.clock import Clock, ClockType
 from hev_msgs_py import cdr
 from hev_msgs_py import convert as C
 from hev_msgs_py import topics as T
-from hev_msgs_py.node_utils import HevNode, StampJoin, run_node
+from hev_msgs_py.node_utils import HevNode, RejectionLog, StampJoin, run_node
 
 from . import model_io
 from .defaults import default_model_path
@@ -46,6 +49,14 @@ PARAMS = {
 _WALL_TICKS_PER_PERIOD = 10
 #: estimates held back while outputs are unmatched (wait_for_nodes); 1000 periods = 16 min at T = 1 s
 _MAX_PENDING = 1000
+#: what a StampJoin drop reason means, for the log
+_JOIN_WHY = {
+    'late': 'sample stamped at or before the last joined one (a repeated or past stamp)',
+    'incomplete': 'incomplete sample set(s) given up (older than a joined sample, or too far after it)',
+    'ahead': f'sample stamped more than {StampJoin.MAX_AHEAD_NS / 1e9:g} s after the last joined one',
+    'overflow': f'more than {StampJoin.MAX_PENDING} incomplete sample sets: the oldest dropped',
+    'duplicate': 'a second message of a topic for a stamp still pending (it replaces the first)',
+}
 
 
 class StyleRecognizerNode(HevNode):
@@ -86,6 +97,10 @@ class StyleRecognizerNode(HevNode):
             raise ValueError(f'{NODE_NAME} parameter {exc}') from None
 
         self.join = StampJoin(_INPUTS)
+        #: rejected inputs by kind (tracker drop reason, join reason, malformed topic), logged throttled per kind
+        self.rejections = RejectionLog(self.get_logger().warning)
+        self._join_reported = 0
+        self._drop_seen = {}
         self.malformed = 0
         self._warned = 0
         self._pending = []
@@ -117,12 +132,17 @@ class StyleRecognizerNode(HevNode):
     def _on_input(self, topic, msg):
         try:
             rec = _READ[topic](msg)
-        except ValueError as exc:        # ContractError: e.g. a Joy without two axes
+        except (ValueError, OverflowError, TypeError) as exc:     # ContractError: e.g. a Joy without two axes
             self.malformed += 1
-            self.get_logger().warning(f'malformed message on {topic} ({exc}); {self.malformed} so far',
-                                      throttle_duration_sec=5.0)
+            self.rejections(f'malformed {topic}', str(exc))
             return
-        got = self.join.add(topic, rec.stamp_ns, rec)
+        join = self.join
+        got = join.add(topic, rec.stamp_ns, rec)
+        if join.dropped + join.duplicates != self._join_reported:
+            for reason, n in join.new_rejections().items():
+                self.rejections(f'{reason} stamp', f'{_JOIN_WHY[reason]}; last on {topic} stamped {rec.stamp_ns} '
+                                f'ns, last joined {join.last_released} ns', n)
+            self._join_reported = join.dropped + join.duplicates
         if got is None:
             return
         p, a, o = got[T.PEDAL], got[T.ACCEL], got[T.ODOM]
@@ -131,9 +151,12 @@ class StyleRecognizerNode(HevNode):
         dropped = self.tracker.dropped
         if dropped > self._warned:
             self._warned = dropped
-            reasons = ', '.join(f'{k} {v}' for k, v in self.tracker.dropped_by_reason.items() if v)
-            self.get_logger().warning(f'dropped {dropped} invalid input sample(s) so far ({reasons}); last at '
-                                      f't = {p.stamp_ns / 1e9:.2f} s', throttle_duration_sec=5.0)
+            for reason, n in self.tracker.dropped_by_reason.items():
+                d = n - self._drop_seen.get(reason, 0)
+                if d:
+                    self.rejections(f'{reason} sample', f'throttle {p.throttle!r}, brake {p.brake!r}, accel '
+                                    f'{a.accel!r}, speed {o.speed!r} at t = {p.stamp_ns / 1e9:.2f} s', d)
+                    self._drop_seen[reason] = n
         if out:
             self._publish(out)
 

@@ -49,7 +49,8 @@ from . import model_io
 from .defaults import default_model_path
 from .estimator import CLASSES, LEVELS, StyleRecognizer
 from .report import format_table
-from .tracker import FeatureExtractor, StyleTracker, check_feature_names
+from .tracker import (ACCEL_ABS_MAX, BRAKE_RANGE, SPEED_RANGE, THROTTLE_RANGE, FeatureExtractor, StyleTracker,
+                      check_feature_names)
 
 #: Features of the shipped model (see module docstring for why pedal rate is added to the paper's pair:
 #: held-out accuracy 97.6 / 86.6 % with it, 97.3 / 82.4 % with throttle,accel alone).
@@ -130,6 +131,15 @@ def _parse_label(text, path, line):
                      f'or -1 (unknown)')
 
 
+#: CSV columns checked by load_csv: (low, high, what), the tracker's validity limits (tracker.py)
+_CSV_RANGES = {
+    'throttle': (*THROTTLE_RANGE, 'pedal fraction'),
+    'brake': (*BRAKE_RANGE, 'pedal fraction'),
+    'accel': (-ACCEL_ABS_MAX, ACCEL_ABS_MAX, 'm/s^2'),
+    'speed': (*SPEED_RANGE, 'm/s'),
+}
+
+
 def load_csv(path, label=None) -> Recording:
     """CSV with a header row; see the module docstring for the columns."""
     import csv
@@ -164,6 +174,16 @@ def load_csv(path, label=None) -> Recording:
                     raise InputError(f"{path}: line {line}: column '{k}': got {r[col[k]]!r}, expected a number") \
                         from None
         lab[i] = label if label is not None else _parse_label(r[col['label']], path, line)
+    # the tracker's validity limits: a value outside them is a unit or column mistake in the user's data, not a
+    # sample to drop silently
+    for k, (lo, hi, what) in _CSV_RANGES.items():
+        if k in col and n:
+            v = data[k]
+            bad = ~(np.isfinite(v) & (v >= lo) & (v <= hi))
+            if np.any(bad):
+                i = int(np.argmax(bad))
+                raise InputError(f"{path}: line {i + 2}: column '{k}': got {rows[i + 1][col[k]].strip()!r}, expected "
+                                 f'a finite number in [{lo:g}, {hi:g}] ({what})')
     if 't' in col:
         if not np.all(np.isfinite(data['t'])):
             raise InputError(f"{path}: column 't' must be finite seconds")
@@ -189,6 +209,7 @@ def load_bag(path, label=None) -> Recording:
     cols = {k: [] for k in ('stamp', 'throttle', 'brake', 'accel', 'speed', 'label')}
     try:
         reader = BagReader(path, topics=wanted)
+        reader.check_contract_types(wanted)
         for topic, msg, _log, _pub in reader.read_messages(wanted):
             r = from_msg(topic, msg)
             got = join.add(topic, r.stamp_ns, r)
@@ -586,7 +607,10 @@ def _eval(argv):
     model = model_io.load(model_path)
     drivers = a.driver if (a.driver or a.inputs) else list(DEFAULT_EVAL_DRIVERS)
     log = None if a.quiet else sys.stderr
-    StyleTracker(model, a.period, a.idle_speed)   # validate period / idle before the (long) data loading
+    try:   # validate period / idle before the (long) data loading
+        StyleTracker(model, a.period, a.idle_speed)
+    except ValueError as exc:
+        raise InputError(f'argument --period/--idle-speed: {exc}') from None
     recs = gather(a.inputs, drivers, a.drivers_file, a.cycle, log)
     result = evaluate(model, recs, a.period, a.idle_speed, log)
     result['model'] = model_path

@@ -40,11 +40,20 @@ def main():
     while (pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1) and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.05)
     msg = JointState(name=['engine', 'motor', 'friction_brake'], position=[1.0, 0.0, 0.0], effort=[1.0, 2.0, 3.0])
+    # discovery is per endpoint: our reader can have matched the echo's writer before that writer has matched our
+    # reader, and a pong sent then is lost (volatile). Ping until the first pong comes back, then count from there.
+    while got[0] == 0 and time.monotonic() < deadline:
+        pub.publish(msg)
+        t_wait = time.monotonic() + 0.2
+        while got[0] == 0 and time.monotonic() < t_wait:
+            ex.spin_once(timeout_sec=0.05)
+    ex.spin_once(timeout_sec=0.2)                # late pongs of those pings
+    base = got[0]
     times = []
     for k in range(n + 200):
         t0 = time.perf_counter()
         pub.publish(msg)
-        while got[0] <= k:
+        while got[0] <= base + k:
             ex.spin_once(timeout_sec=1.0)
         if k >= 200:                       # warm-up
             times.append(time.perf_counter() - t0)

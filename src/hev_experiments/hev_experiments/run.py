@@ -263,7 +263,7 @@ def main(argv=None) -> int:
     mode = 'in-process' if args.in_process else 'separate processes'
     print(f'hev-run: {len(drivers) * len(strategies)} run(s) through the graph ({mode}), ROS_DOMAIN_ID={domain_id},'
           f' output {out}')
-    results = []
+    done = []                      # (spec, info) of the runs through the graph, evaluated after the last one
     t_all = time.monotonic()
     for drv in drivers:
         for strat in strategies:
@@ -273,23 +273,60 @@ def main(argv=None) -> int:
             try:
                 runner = run_in_process if args.in_process else run_graph
                 info = runner(spec, out, domain_id, progress=show)
-                trace, metrics = evaluate_bag(info['bag'], spec)
             except KeyboardInterrupt:
                 print('\nhev-run: interrupted; every node was stopped', file=sys.stderr)
-                _save_partial(out, results, spec, args)
+                _save_partial(out, _evaluate_finished(done), spec, args)
                 return 130
             except (GraphError, ValueError) as exc:
                 print(f'\nhev-run: {spec.label} failed: {exc}', file=sys.stderr)
-                _save_partial(out, results, spec, args)
+                _save_partial(out, _evaluate_finished(done), spec, args)
                 return 1
-            metrics['wall_s'] = info['wall_s']
-            metrics['real_time_factor'] = metrics['duration_s'] / info['wall_s'] if info['wall_s'] else None
-            results.append({'spec': spec, 'metrics': metrics, 'trace': trace, 'bag': info['bag']})
-            print(f'  {spec.label}: xi = {metrics["xi_l_per_100km"]:.2f} L/100 km, SoC_f = {metrics["soc_final"]:.4f},'
-                  f' {info["wall_s"]:.1f} s wall ({metrics["real_time_factor"]:.1f}x real time)')
+            done.append((spec, info))
+            print(f'  {spec.label}: {info["wall_s"]:.1f} s wall through the graph')
+    try:
+        results = _evaluate_all(done, parallel=not args.in_process)
+    except ValueError as exc:
+        print(f'hev-run: evaluating the bags failed: {exc}', file=sys.stderr)
+        return 1
+    for r in results:
+        m = r['metrics']
+        print(f'  {r["spec"].label}: xi = {m["xi_l_per_100km"]:.2f} L/100 km, SoC_f = {m["soc_final"]:.4f}, '
+              f'{m["wall_s"]:.1f} s wall ({m["real_time_factor"]:.1f}x real time)')
     write_report(out, results, figures=not args.no_figures, title='hev-run: the graph')
     print(f'hev-run: done in {time.monotonic() - t_all:.1f} s -> {out}/report.md, {out}/metrics.json')
     return 0
+
+
+def _evaluate_one(spec_info):
+    spec, info = spec_info
+    trace, metrics = evaluate_bag(info['bag'], spec)
+    metrics['wall_s'] = info['wall_s']
+    metrics['real_time_factor'] = metrics['duration_s'] / info['wall_s'] if info['wall_s'] else None
+    return {'spec': spec, 'metrics': metrics, 'trace': trace, 'bag': info['bag']}
+
+
+def _evaluate_finished(done: list) -> list:
+    """After a failure: the metrics of the runs that finished before it (those whose bags can be read)."""
+    out = []
+    for d in done:
+        try:
+            out.append(_evaluate_one(d))
+        except (ValueError, OSError) as exc:
+            print(f'hev-run: no metrics from the bag of {d[0].label}: {exc}', file=sys.stderr)
+    return out
+
+
+def _evaluate_all(done: list, parallel: bool = True) -> list:
+    """The metrics of every finished run, from its bag. Reading a full-CCBC bag costs ~8 s of CPU in one process;
+    with several runs the bags are read side by side, one process per core (fork: this process has no ROS
+    context in the separate-process mode)."""
+    if not parallel or len(done) < 2:
+        return [_evaluate_one(d) for d in done]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    workers = min(len(done), os.cpu_count() or 1, 4)
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('fork')) as pool:
+        return list(pool.map(_evaluate_one, done))
 
 
 def _save_partial(out: Path, results: list, spec: RunSpec, args) -> None:

@@ -105,7 +105,7 @@ def test_hostile_samples_are_dropped_counted_and_change_nothing(model):
     # brake out of range is dropped too
     out = feed(tr, samples[:-1]) + tr.add(2 * MS + 999 * MS, 0.2, 0.0, 6.0, 1.5) + tr.add(*samples[-1])
     assert tr.dropped == len(bad_values) + 2
-    assert tr.dropped_by_reason == {'non-finite': 3, 'out-of-range': 7, 'stale': 1}
+    assert tr.dropped_by_reason == {'non-finite': 3, 'out-of-range': 7, 'stale': 1, 'overflow': 0}
     assert out == [StyleEstimate(1 * S, *expected(model, [(0.25, 0.05)])[::-1], 50)]
 
 
@@ -179,3 +179,15 @@ def test_bad_configuration_is_a_value_error(model):
     assert StyleTracker(model, features=' throttle , accel ').features == ('throttle', 'accel')
     with pytest.raises(ValueError, match='not fitted'):
         StyleTracker(StyleRecognizer())
+
+
+def test_a_flood_of_samples_in_one_period_is_capped(model, monkeypatch):
+    """A hostile publisher sending many distinct stamps inside one period: the period keeps at most
+    MAX_PERIOD_SAMPLES (the rest counted as 'overflow'), and its estimate is that of the kept samples."""
+    import hev_style_recognizer.tracker as trk
+    monkeypatch.setattr(trk, 'MAX_PERIOD_SAMPLES', 50)
+    tr = StyleTracker(model)
+    flood = [(k * MS, 0.25, 0.05, 6.0) for k in range(1, 1000)]          # 999 samples in period 0
+    out = feed(tr, flood) + tr.add(1 * S, 0.25, 0.05, 6.0)
+    assert tr.dropped_by_reason['overflow'] == 999 - 50
+    assert out == [StyleEstimate(1 * S, *expected(model, [(0.25, 0.05)])[::-1], 50)]

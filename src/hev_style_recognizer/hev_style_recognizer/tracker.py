@@ -18,8 +18,9 @@ Samples
 ``add(stamp_ns, throttle, accel, speed, brake=0.0)``.  A sample is DROPPED (and counted in ``dropped`` /
 ``dropped_by_reason``) when a value is NaN/inf ('non-finite'), outside the physically possible range
 ('out-of-range': throttle or brake outside [0, 1], |accel| > 10 m/s^2 (a bus on tyres cannot exceed ~1 g),
-speed < 0 or > 50 m/s (180 km/h, far above any bus)), or when its stamp is not later than the previous
-accepted sample's ('stale': duplicates and out-of-order samples).  Dropped samples change nothing else.
+speed < 0 or > 50 m/s (180 km/h, far above any bus)), when its stamp is not later than the previous
+accepted sample's ('stale': duplicates and out-of-order samples), or when its period already holds
+``MAX_PERIOD_SAMPLES`` samples ('overflow').  Dropped samples change nothing else.
 
 Features
 --------
@@ -79,7 +80,11 @@ FEATURES = {
     'log_jerk': 'log10(|d accel/dt| + 0.01 m/s^3)',
 }
 _DERIVED = ('log_pedal_rate', 'log_jerk')
-DROP_REASONS = ('non-finite', 'out-of-range', 'stale')
+DROP_REASONS = ('non-finite', 'out-of-range', 'stale', 'overflow')
+#: at most this many samples are kept for one period ('overflow' beyond): the contract's 50 Hz gives 50 per 1 s
+#: period, so only a flood of distinct stamps reaches it; 100 000 rows of a few floats is ~10 MB, a bound on what a
+#: hostile publisher can make the recogniser hold
+MAX_PERIOD_SAMPLES = 100_000
 
 _log10 = math.log10
 _nan = math.nan
@@ -266,6 +271,9 @@ class StyleTracker:
                 out.append(est)
             self.current_period = p
         # p < cur only with a non-monotonic assign_ns: the sample joins the open period
+        if len(self._rows) >= MAX_PERIOD_SAMPLES:
+            self._fx.dropped_by_reason['overflow'] += 1
+            return out
         self._rows.append(row)
         self._speeds.append(speed)
         return out

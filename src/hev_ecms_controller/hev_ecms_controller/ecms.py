@@ -56,6 +56,7 @@ from .safety import InputGuard
 from .strategies import derive_s0, make_strategy
 
 _INF = math.inf
+_RPM2RADS = math.pi / 30.0
 
 
 class EcmsResult(NamedTuple):
@@ -90,7 +91,7 @@ class SplitSolution(NamedTuple):
     p_elec_off: float
     t_motor_lo: float             # effective motor torque interval (torque + battery + SoC limits)
     t_motor_hi: float
-    t_engine_max: float           # T_e,max(n) (0 if the engine cannot run at n)
+    t_engine_max: float           # T_e,max(n) less the engine-driven accessories (0 if the engine cannot run at n)
     speed_ok: bool                # n within the engine's [idle, max] speed range
 
 
@@ -178,6 +179,11 @@ class EcmsController:
         self._pedal = vehicle.pedal.demand
         self._n_emax = float(eng.n_max_rpm)
         self._aux = float(vehicle.aux_power_w)
+        # optional vehicle keys (hev_powertrain.vehicle): engine-driven accessories (their fuel is part of the engine-on
+        # cost; they stop with the engine) and the brake-blending rule (the plant enforces the same rule)
+        self._aux_eng = float(getattr(vehicle, 'aux_engine_power_w', 0.0))
+        self._regen_share = float(getattr(vehicle, 'regen_share_max', 1.0))
+        self._regen_vmin = float(getattr(vehicle, 'regen_min_speed_mps', 0.0))
         # the controller keeps a margin inside the battery's window (the plant's hard limit): the auxiliary load
         # drains the battery at standstill, where a P2 hybrid cannot recharge (the motor stands with the wheels)
         self._soc_min = float(bat.soc_min) + p.soc_window_margin
@@ -254,6 +260,10 @@ class EcmsController:
             lo = t
         return lo, hi, p_lo
 
+    def _t_acc(self, n):
+        """Torque of the engine-driven accessories at engine speed n [N·m] (0 without them)."""
+        return self._aux_eng / (n * _RPM2RADS) if self._aux_eng and n > 0.0 else 0.0
+
     # ------------------------------------------------------------------ Eq. 28
     def solve_split(self, t_dem, n, soc, ef):
         """Stateless minimum of Eq. 27 over the feasible set for a traction demand t_dem >= 0 [N·m]."""
@@ -276,6 +286,9 @@ class EcmsController:
         te_on = tm_on = f_on = p_on = 0.0
         if speed_ok:
             temax = self._te_max(n)
+            t_acc = self._t_acc(n)
+            if t_acc:
+                temax -= t_acc                # the accessories take their torque off the crankshaft first
             if not temax >= 0.0:
                 temax = 0.0
             a = t_dem - hi
@@ -290,11 +303,15 @@ class EcmsController:
                 te = self._te
                 np.multiply(self._frac, b - a, out=self._te_grid)
                 self._te_grid += a
-                np.clip(ftax, a, b, out=self._te_f)
+                if t_acc:                     # fuel row breakpoints in clutch torque: T_e + T_acc on the row
+                    np.subtract(ftax, t_acc, out=self._te_f)
+                    np.clip(self._te_f, a, b, out=self._te_f)
+                else:
+                    np.clip(ftax, a, b, out=self._te_f)
                 np.subtract(t_dem, etax, out=self._te_e)
                 np.clip(self._te_e, a, b, out=self._te_e)
                 tm = np.subtract(t_dem, te, out=self._tm)
-                fuel = np.interp(te, ftax, frow)
+                fuel = np.interp(te + t_acc if t_acc else te, ftax, frow)
                 pel = np.interp(tm, etax, erow)
                 cost = np.multiply(pel, k, out=self._cost)
                 cost += fuel
@@ -331,7 +348,7 @@ class EcmsController:
             self.internal_warnings += 1
         ef = self.strategy.ef(soc, self.level)
         if t_brk > 0.0:
-            r = self._brake(t_brk, n, g, soc, ef)
+            r = self._brake(t_brk, n, g, soc, ef, v)
         else:
             r = self._traction(t_dem, n, soc, ef)
         t_e, t_m, t_fr, on, fuel, p_el, cost, infeasible, delta = r
@@ -393,24 +410,24 @@ class EcmsController:
             tm = -te                                          # even zero net torque is feasible, command 0
         etax, erow = self._elec_row(n, self._erow)
         p_el = float(np.interp(tm, etax, erow))
-        fuel = self._fuel_s(n, te) if on else 0.0
+        fuel = self._fuel_s(n, te + self._t_acc(n)) if on else 0.0
         return te, tm, 0.0, on, fuel, p_el, fuel + ef / self.q_lhv * p_el, True, delta
 
-    def _brake(self, t_brk, n, g, soc, ef):
+    def _brake(self, t_brk, n, g, soc, ef, v):
         # engine: held on (idling clutched, T_e = 0) only while its minimum on time runs, else stopped
         on = self.engine_on and self._n_idle <= n <= self._n_emax and self._steps_in_state < self._min_on_steps
-        fuel = self._fuel_s(n, 0.0) if on else 0.0
+        fuel = self._fuel_s(n, self._t_acc(n)) if on else 0.0
         p = self.params
         if self.style_regen:
             delta = regen_delta(self.level, p.delta_aggressive, p.delta_moderate, self._overload)
         else:
             delta = regen_delta(0.0, p.delta_aggressive, p.delta_moderate, self._overload)
-        if n < p.regen_min_rpm:
+        if n < p.regen_min_rpm or v < self._regen_vmin:
             return 0.0, 0.0, t_brk, on, fuel, 0.0, fuel, False, delta
         etax, erow = self._elec_row(n, self._erow)
         _, _, p_lo = self.motor_bounds(n, soc, etax, erow)
         t_low = _t_lower(p_lo, etax, erow)          # battery charge limit / SoC window, extrapolated row
         cap = -t_low if t_low < 0.0 else 0.0
-        t_m, t_fr = regen_split(t_brk, self._k_brake[g], self._tm_gen(n), delta, cap)
+        t_m, t_fr = regen_split(t_brk, self._k_brake[g], self._tm_gen(n), delta, cap, self._regen_share)
         p_el = _p_of_t(t_m, etax, erow) if t_m < 0.0 else 0.0
         return 0.0, t_m, t_fr, on, fuel, p_el, fuel + ef / self.q_lhv * p_el, False, delta

@@ -7,7 +7,8 @@ otherwise (S ≤ 0; the paper writes S < 0 — S = 0 means standstill/no level y
 then).  The motor takes min(braking demand at the motor shaft, δ·limit); δ is additionally capped by the
 plant's configured short-time overload factor (motor.overload_factor_max) and the motor torque by the
 battery charge limit / SoC window (computed by the caller).  The friction brakes take the rest, as a
-wheel torque.
+wheel torque.  Brake blending (the vehicle's optional ``brakes.regen_share_max``): the motor brakes only the
+driven axle, so it takes at most that share of the braking demand (1 = all of it, the default).
 """
 
 
@@ -17,7 +18,7 @@ def regen_delta(level, delta_aggressive, delta_moderate, overload_factor_max):
     return d if d < overload_factor_max else overload_factor_max
 
 
-def regen_split(t_brake_wheel, k_wheel_per_in, t_gen_limit, delta, t_batt_cap):
+def regen_split(t_brake_wheel, k_wheel_per_in, t_gen_limit, delta, t_batt_cap, share=1.0):
     """Split a braking demand.
 
     t_brake_wheel   braking demand at the wheels [N·m, >= 0]
@@ -26,9 +27,10 @@ def regen_split(t_brake_wheel, k_wheel_per_in, t_gen_limit, delta, t_batt_cap):
     t_gen_limit     motor's nominal generating (charging) torque limit at n_m [N·m, >= 0]
     delta           overload factor in force (regen_delta)
     t_batt_cap      largest generating torque the battery charge limit / SoC window allows [N·m, >= 0]
+    share           largest share of the braking demand the motor's axle may take (brake blending), in [0, 1]
 
     Returns (t_motor [N·m, <= 0], t_friction_brake_wheel [N·m, >= 0])."""
-    want = t_brake_wheel / k_wheel_per_in
+    want = (t_brake_wheel * share if share != 1.0 else t_brake_wheel) / k_wheel_per_in
     cap = delta * t_gen_limit
     if t_batt_cap < cap:
         cap = t_batt_cap

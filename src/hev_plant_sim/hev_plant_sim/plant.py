@@ -247,6 +247,11 @@ class Plant:
         self._ocv = bat.ocv_s
         self._soc_min, self._soc_max = bat.soc_min, bat.soc_max
         self._aux = float(vehicle.aux_power_w)
+        self._aux_eng = float(getattr(vehicle, 'aux_engine_power_w', 0.0))
+        self._regen_share = float(getattr(vehicle, 'regen_share_max', 1.0))
+        self._regen_vmin = float(getattr(vehicle, 'regen_min_speed_mps', 0.0))
+        self._blend_rule = self._regen_share < 1.0 or self._regen_vmin > 0.0
+        self._k_brake = [0.0] + [abs(float(dl.wheel_torque(-1.0, g))) for g in range(1, dl.n_gears + 1)]
         self._gear0 = int(vehicle.shift.initial_gear if gear0 is None else gear0)
         self.reset(soc0)
 
@@ -291,7 +296,7 @@ class Plant:
         self._starts = 0
         self.clip_counts = {name: 0 for name in CLIP_NAMES.values()}
         self.energy = {'traction_wheel_j': 0.0, 'regen_wheel_j': 0.0, 'friction_brake_j': 0.0,
-                       'battery_out_j': 0.0, 'battery_in_j': 0.0, 'clutch_slip_j': 0.0}
+                       'battery_out_j': 0.0, 'battery_in_j': 0.0, 'clutch_slip_j': 0.0, 'aux_engine_j': 0.0}
 
     @property
     def state(self) -> PlantState:
@@ -327,29 +332,23 @@ class Plant:
 
     # ----------------------------------------------------------------- the step
     def step(self, cmd: PlantCommand, throttle: float = 0.0) -> PlantOutput:
-        """Advance one ``dt`` with the controller's command and the driver's throttle (for the AMT)."""
+        """Advance one ``dt`` with the controller's command and the driver's throttle (for the AMT).
+
+        The stages of the module docstring in order.  This is the hot path of every simulation (65 650 calls per
+        CCBC run), so the common case of each stage stays inline and only the rarer cases are methods of their own
+        (a non-finite command, the launch / overspeed / accessory engine cases, the optional brake-blending rule,
+        battery power clipping, braking handed to the friction brakes, standstill and stopping within the step,
+        leaving the SoC window, clip counting): one method call per stage cost 9-12 % of the step time
+        (benchmarks/bench_plant.py, measured side by side), this split costs none."""
         dt = self.dt
-        flags = 0
-        # --- sanitize the command (ECU: non-finite -> 0, flagged)
         te = float(cmd.t_engine_Nm)
         tm = float(cmd.t_motor_Nm)
         tb = float(cmd.t_friction_brake_wheel_Nm)
         on = cmd.engine_on
-        if not (te == te and -1e300 < te < 1e300):
-            te = 0.0
-            flags |= CLIP_NAN
-        if not (tm == tm and -1e300 < tm < 1e300):
-            tm = 0.0
-            flags |= CLIP_NAN
-        if not (tb == tb and -1e300 < tb < 1e300):
-            tb = 0.0
-            flags |= CLIP_NAN
-        if on is not True and on is not False:
-            if isinstance(on, float) and on != on:
-                on = False
-                flags |= CLIP_NAN
-            else:
-                on = bool(on)
+        flags = 0
+        if not (-1e300 < te < 1e300 and -1e300 < tm < 1e300 and -1e300 < tb < 1e300) or \
+                (on is not True and on is not False):
+            te, tm, tb, on, flags = _sanitize(te, tm, tb, on)
         if not (0.0 <= throttle <= 1.0):
             flags |= CLIP_THROTTLE
             throttle = 0.0 if throttle != throttle or throttle < 0.0 else 1.0
@@ -357,22 +356,18 @@ class Plant:
         v = self._v
         gear = self._gear
         n_in = self._n_in(v, gear)
-        # --- engine and clutch (Eq. 5, 11-12): launch with a slipping clutch at idle speed
+        # --- engine and clutch (Eq. 5, 11-12)
         slip = False
-        if on:
-            if n_in < self._n_idle:
-                n_e = self._n_idle
-                slip = True
-            else:
-                n_e = n_in
-            if n_e > self._n_emax:
-                flags |= CLIP_ENGINE_OVERSPEED
-                t_hi = -self._te_drag(self._n_emax)   # governor: fuel cut, the engine drags
-            else:
-                t_hi = self._te_max(n_e)
+        t_acc = 0.0
+        if not on:
+            n_e = 0.0
+            if te != 0.0:
+                te = 0.0
+                flags |= CLIP_ENGINE_OFF_TORQUE
+        elif self._n_idle <= n_in <= self._n_emax and not self._aux_eng:
+            n_e = n_in                                 # clutch engaged, rigid
+            t_hi = self._te_max(n_e)
             t_lo = -self._te_drag(n_e)
-            if slip and t_lo < 0.0:
-                t_lo = 0.0  # a slipping clutch cannot make the idling engine drag the bus
             if te > t_hi:
                 te = t_hi
                 flags |= CLIP_ENGINE_MAX
@@ -380,85 +375,157 @@ class Plant:
                 te = t_lo
                 flags |= CLIP_ENGINE_MIN
         else:
-            n_e = 0.0
-            if te != 0.0:
-                te = 0.0
-                flags |= CLIP_ENGINE_OFF_TORQUE
+            te, n_e, slip, t_acc, flags = self._engine(te, n_in, flags)
         # --- motor (Eq. 7): rated motoring limit, generating up to the overload factor
-        n_m = n_in
-        lim_m = self._tm_mot(n_m) * self.motoring_overload
+        lim_m = self._tm_mot(n_in) * self.motoring_overload
         if tm > lim_m:
             tm = lim_m
             flags |= CLIP_MOTOR_MOTORING
         elif tm < 0.0:
-            lim_g = self._tm_gen(n_m)
+            lim_g = self._tm_gen(n_in)
             if tm < -lim_g * self._ovl:
                 tm = -lim_g * self._ovl
                 flags |= CLIP_MOTOR_GENERATING
             if tm < -lim_g:
                 flags |= MOTOR_OVERLOAD
-        # --- battery power limits (Eq. 8-10): reduce the motor torque, never the aux load
-        soc = self._soc
-        aux = self._aux
-        p_m = self._pel(n_m, tm)
-        p_b = p_m + aux
-        if p_b > 0.0:
-            p_lim = self._p_dis(soc)
-            if p_b > p_lim and tm > 0.0:
-                flags |= CLIP_BATTERY_DISCHARGE
-                tm = self._motor_for_power(n_m, tm, p_lim - aux) if p_lim > aux else 0.0
-                p_m = self._pel(n_m, tm)
-                p_b = p_m + aux
-        else:
-            p_lim = -self._p_chg(soc)
-            if p_b < p_lim and tm < 0.0:
-                flags |= CLIP_BATTERY_CHARGE
-                tm = self._motor_for_power(n_m, tm, p_lim - aux)
-                p_m = self._pel(n_m, tm)
-                p_b = p_m + aux
-        # --- friction brakes; braking the motor could not take goes to the friction brakes
+        # --- friction brakes (and the optional blending rule)
         if tb < 0.0:
             tb = 0.0
             flags |= CLIP_BRAKE_NEGATIVE
-        wt = self._wheel_torque
+        if self._blend_rule and tm < 0.0 and te + tm < 0.0:
+            tm, tb, flags = self._blend(tm, tb, v, gear, flags)
+        # --- battery power limits (Eq. 8-10): reduce the motor torque, never the auxiliary load
+        p_m = self._pel(n_in, tm)
+        p_b = p_m + self._aux
+        if p_b > 0.0:
+            if tm > 0.0 and p_b > self._p_dis(self._soc):
+                tm, p_m, p_b, flags = self._clip_battery(tm, n_in, self._p_dis(self._soc), flags | CLIP_BATTERY_DISCHARGE)
+        elif tm < 0.0 and p_b < -self._p_chg(self._soc):
+            tm, p_m, p_b, flags = self._clip_battery(tm, n_in, -self._p_chg(self._soc), flags | CLIP_BATTERY_CHARGE)
         if tm_cmd < 0.0 and tm > tm_cmd and te_cmd + tm_cmd < 0.0:
-            lost = tm - tm_cmd
-            want = -(te_cmd + tm_cmd)
-            tb += -wt(-(lost if lost < want else want), gear)
-            flags |= REGEN_TO_FRICTION
+            tb, flags = self._regen_to_friction(tb, te_cmd, tm_cmd, tm, gear, flags)
         # --- longitudinal dynamics (Eq. 1-3)
-        t_in = te + tm
-        f_tr = wt(t_in, gear) * self._inv_r
+        f_tr = self._wheel_torque(te + tm, gear) * self._inv_r
         f_b = tb * self._inv_r
-        f_aero = self._c_aero * v * v
-        f_roll = self._f_roll
-        f_grade = self._f_grade
-        if v <= 0.0:
-            # standstill: brakes and rolling resistance hold the bus unless traction overcomes them
-            f_drive = f_tr - f_grade
-            if f_drive <= f_b + f_roll:
-                a = 0.0
-                v_next = 0.0
-                f_b_eff = 0.0
-            else:
-                a = (f_drive - f_b - f_roll) * self._inv_dm
-                v_next = a * dt
-                f_b_eff = f_b
-        else:
-            a = (f_tr - f_b - f_roll - f_aero - f_grade) * self._inv_dm
+        if v > 0.0:
+            f_aero = self._c_aero * v * v
+            a = (f_tr - f_b - self._f_roll - f_aero - self._f_grade) * self._inv_dm
             v_next = v + a * dt
             f_b_eff = f_b
             if v_next < 0.0:
-                # stops within the step: the brakes only need to dissipate what stops it exactly
-                a = -v / dt
-                v_next = 0.0
-                f_b_eff = f_tr - f_roll - f_aero - f_grade - self._dm * a
-                if f_b_eff < 0.0:
-                    f_b_eff = 0.0
-                elif f_b_eff > f_b:
-                    f_b_eff = f_b
+                a, v_next, f_b_eff = self._stop_within_step(f_tr, f_b, f_aero, v)
+        else:
+            a, v_next, f_b_eff = self._from_standstill(f_tr, f_b)
         ds = 0.5 * (v + v_next) * dt
         self._x += ds
+        self._account(ds, f_tr, f_b_eff, slip, te, n_e, n_in, t_acc, p_b)
+        # --- fuel (Eq. 4) and battery (Eq. 9-10)
+        fr = self._fuel(n_e, te + t_acc) if on else 0.0
+        self._fuel_g += fr * dt
+        if on and not self._on:
+            self._starts += 1
+        soc_next, i_b, u_b = self._bat_step(self._soc, p_b, dt)
+        if not (self._soc_min <= soc_next <= self._soc_max):
+            flags |= self._soc_outside(soc_next, p_b, tm, n_in)
+        # --- shift schedule for the next step (Fig. 5), with the driver's throttle
+        gear_next = self._next_gear(gear, v_next * 3.6, throttle)
+        # --- commit
+        self._k += 1
+        self._t = self._k * dt
+        self._v = v_next
+        self._a = a
+        self._gear = gear_next
+        self._n_e = n_e
+        self._n_m = n_in
+        self._on = on
+        self._soc = soc_next
+        self._i_b = i_b
+        self._u_b = u_b
+        if flags:
+            self._count(flags)
+        return PlantOutput(self._t, v_next, a, self._x, gear, gear_next, n_e, n_in, te, tm, tb, on, slip,
+                           fr, self._fuel_g, i_b, u_b, p_b, p_m, soc_next, f_b_eff,
+                           self._e_brake, _mode(te, tm), flags, self._starts)
+
+    def _engine(self, te, n_in, flags):
+        """The running engine below idle input speed (clutch slipping at idle), above its maximum speed (governor)
+        or with engine-driven accessories (Eq. 5, 11-12).
+        -> (T_e at the clutch, n_e, clutch slipping, accessory torque on the crankshaft, flags)."""
+        slip = n_in < self._n_idle
+        n_e = self._n_idle if slip else n_in
+        # engine-driven accessories (optional): their torque is taken off the crankshaft before the clutch
+        t_acc = self._aux_eng / (n_e * _RPM2RADS) if self._aux_eng > 0.0 else 0.0
+        if n_e > self._n_emax:
+            flags |= CLIP_ENGINE_OVERSPEED
+            t_hi = -self._te_drag(self._n_emax)   # governor: fuel cut, the engine drags
+        else:
+            t_hi = self._te_max(n_e)
+        t_lo = -self._te_drag(n_e)
+        if t_acc:
+            t_hi -= t_acc
+            t_lo -= t_acc
+        if slip and t_lo < 0.0:
+            t_lo = 0.0  # a slipping clutch cannot make the idling engine drag the bus
+        if te > t_hi:
+            te = t_hi
+            flags |= CLIP_ENGINE_MAX
+        elif te < t_lo:
+            te = t_lo
+            flags |= CLIP_ENGINE_MIN
+        return te, n_e, slip, t_acc, flags
+
+    def _blend(self, tm, tb, v, gear, flags):
+        """Brake blending (optional vehicle keys ``brakes.*``): the motor brakes one axle, so it may take at most
+        ``regen_share_max`` of the braking torque at the wheels, and nothing below ``regen_min_speed``; the excess
+        goes to the friction brakes (REGEN_TO_FRICTION)."""
+        k = self._k_brake[gear]
+        w_m = -tm * k                                   # motor braking at the wheels
+        w_max = self._regen_share * (w_m + tb) if v >= self._regen_vmin else 0.0
+        if w_m > w_max * (1.0 + 1e-12) + 1e-9:
+            tb += w_m - w_max
+            tm = -w_max / k
+            flags |= REGEN_TO_FRICTION
+        return tm, tb, flags
+
+    def _regen_to_friction(self, tb, te_cmd, tm_cmd, tm, gear, flags):
+        """Braking the command asked of the motor but the plant had to clip goes to the friction brakes."""
+        lost = tm - tm_cmd
+        want = -(te_cmd + tm_cmd)
+        tb += -self._wheel_torque(-(lost if lost < want else want), gear)
+        return tb, flags | REGEN_TO_FRICTION
+
+    def _clip_battery(self, tm, n_m, p_lim, flags):
+        """The battery power limit ``p_lim`` (> 0 discharge, < 0 charge) binds: the motor torque whose Eq. 8 power
+        meets it (the auxiliary load is served first).  -> (T_m, P_m,elec, P_batt, flags)."""
+        aux = self._aux
+        if p_lim > 0.0:
+            tm = self._motor_for_power(n_m, tm, p_lim - aux) if p_lim > aux else 0.0
+        else:
+            tm = self._motor_for_power(n_m, tm, p_lim - aux)
+        p_m = self._pel(n_m, tm)
+        return tm, p_m, p_m + aux, flags
+
+    def _stop_within_step(self, f_tr, f_b, f_aero, v):
+        """The brakes (and road load) would reverse the bus within the step: it stops exactly at 0, and the
+        friction brakes only dissipate what stops it.  -> (effective acceleration, 0, friction force)."""
+        a = -v / self.dt
+        f_b_eff = f_tr - self._f_roll - f_aero - self._f_grade - self._dm * a
+        if f_b_eff < 0.0:
+            f_b_eff = 0.0
+        elif f_b_eff > f_b:
+            f_b_eff = f_b
+        return a, 0.0, f_b_eff
+
+    def _from_standstill(self, f_tr, f_b):
+        """At standstill the brakes and rolling resistance hold the bus unless the traction overcomes them."""
+        f_drive = f_tr - self._f_grade
+        if f_drive <= f_b + self._f_roll:
+            return 0.0, 0.0, 0.0
+        a = (f_drive - f_b - self._f_roll) * self._inv_dm
+        return a, a * self.dt, f_b
+
+    def _account(self, ds, f_tr, f_b_eff, slip, te, n_e, n_in, t_acc, p_b):
+        """The energy ledger of the step (``Plant.energy``)."""
         e_b = f_b_eff * ds
         self._e_brake += e_b
         en = self.energy
@@ -469,54 +536,58 @@ class Plant:
         else:
             en['regen_wheel_j'] -= w_tr
         if slip and te > 0.0:
-            en['clutch_slip_j'] += te * (n_e - n_in) * _RPM2RADS * dt
-        # --- fuel (Eq. 4)
-        fr = self._fuel(n_e, te) if on else 0.0
-        self._fuel_g += fr * dt
-        if on and not self._on:
-            self._starts += 1
-        # --- battery (Eq. 9-10)
-        soc_next, i_b, u_b = self._bat_step(soc, p_b, dt)
-        if not (self._soc_min <= soc_next <= self._soc_max):
-            if not self.allow_soc_outside_window:
-                raise BatteryLimitError(
-                    f'Plant: SoC {soc_next:.6f} left the operating window [{self._soc_min:g}, '
-                    f'{self._soc_max:g}] at t = {self._t + dt:.2f} s (battery power {p_b:.0f} W, motor '
-                    f'{tm:.1f} N·m at {n_m:.0f} rpm); the controller must keep the SoC inside the window '
-                    f'(or construct the Plant with allow_soc_outside_window=True)')
-            flags |= SOC_OUTSIDE_WINDOW
+            en['clutch_slip_j'] += te * (n_e - n_in) * _RPM2RADS * self.dt
+        if t_acc:
+            en['aux_engine_j'] += self._aux_eng * self.dt
         if p_b >= 0.0:
-            en['battery_out_j'] += p_b * dt
+            en['battery_out_j'] += p_b * self.dt
         else:
-            en['battery_in_j'] -= p_b * dt
-        # --- mode from the torques actually applied
-        if te > _EPS_T:
-            mode = HYBRID if tm > _EPS_T else (DRIVING_CHARGING if tm < -_EPS_T else ENGINE_ONLY)
-        elif tm > _EPS_T:
-            mode = PURE_ELECTRIC
-        elif tm < -_EPS_T:
-            mode = REGEN_BRAKING
+            en['battery_in_j'] -= p_b * self.dt
+
+    def _soc_outside(self, soc_next, p_b, tm, n_m):
+        """The SoC left the operating window: an error, or (allow_soc_outside_window) the flag."""
+        if not self.allow_soc_outside_window:
+            raise BatteryLimitError(
+                f'Plant: SoC {soc_next:.6f} left the operating window [{self._soc_min:g}, '
+                f'{self._soc_max:g}] at t = {self._t + self.dt:.2f} s (battery power {p_b:.0f} W, motor '
+                f'{tm:.1f} N·m at {n_m:.0f} rpm); the controller must keep the SoC inside the window '
+                f'(or construct the Plant with allow_soc_outside_window=True)')
+        return SOC_OUTSIDE_WINDOW
+
+    def _count(self, flags):
+        cc = self.clip_counts
+        for b in range(_N_FLAGS):
+            if flags & (1 << b):
+                cc[CLIP_NAMES[1 << b]] += 1
+
+def _sanitize(te, tm, tb, on):
+    """ECU input check: non-finite torques -> 0, a NaN engine_on -> False (flagged CLIP_NAN); other truthy values
+    -> bool.  -> (te, tm, tb, on, flags)."""
+    flags = 0
+    if not -1e300 < te < 1e300:
+        te = 0.0
+        flags |= CLIP_NAN
+    if not -1e300 < tm < 1e300:
+        tm = 0.0
+        flags |= CLIP_NAN
+    if not -1e300 < tb < 1e300:
+        tb = 0.0
+        flags |= CLIP_NAN
+    if on is not True and on is not False:
+        if isinstance(on, float) and on != on:
+            on = False
+            flags |= CLIP_NAN
         else:
-            mode = IDLE
-        # --- shift schedule for the next step (Fig. 5), with the driver's throttle
-        gear_next = self._next_gear(gear, v_next * 3.6, throttle)
-        # --- commit
-        self._k += 1
-        self._t = self._k * dt
-        self._v = v_next
-        self._a = a
-        self._gear = gear_next
-        self._n_e = n_e
-        self._n_m = n_m
-        self._on = on
-        self._soc = soc_next
-        self._i_b = i_b
-        self._u_b = u_b
-        if flags:
-            cc = self.clip_counts
-            for b in range(_N_FLAGS):
-                if flags & (1 << b):
-                    cc[CLIP_NAMES[1 << b]] += 1
-        return PlantOutput(self._t, v_next, a, self._x, gear, gear_next, n_e, n_m, te, tm, tb, on, slip,
-                           fr, self._fuel_g, i_b, u_b, p_b, p_m, soc_next, f_b_eff,
-                           self._e_brake, mode, flags, self._starts)
+            on = bool(on)
+    return te, tm, tb, on, flags
+
+
+def _mode(te, tm):
+    """Operating mode from the torques actually applied (threshold _EPS_T)."""
+    if te > _EPS_T:
+        return HYBRID if tm > _EPS_T else (DRIVING_CHARGING if tm < -_EPS_T else ENGINE_ONLY)
+    if tm > _EPS_T:
+        return PURE_ELECTRIC
+    if tm < -_EPS_T:
+        return REGEN_BRAKING
+    return IDLE

@@ -37,7 +37,7 @@ from .pedal import PedalMap
 from .vehicle import Vehicle
 
 __all__ = ['ConfigError', 'ConfigNotFoundError', 'load_vehicle', 'load_yaml', 'safe_load_text', 'yaml_error',
-           'DEFAULT_VEHICLE']
+           'DEFAULT_VEHICLE', 'apply_overrides', 'OPTIONAL_UNITS']
 
 DEFAULT_VEHICLE = 'vehicles/city_bus_18t.yaml'
 _RPM2RADS = math.pi / 30.0
@@ -106,6 +106,19 @@ class _Ctx:
         if not ok:
             raise self.err(dotted + '.value', v, f'a finite number in {_rng(lo, hi, lo_open, hi_open)}{u}')
         return v
+
+    def optional_quantity(self, root, dotted, unit, default, lo=-math.inf, hi=math.inf, lo_open=False,
+                          hi_open=False):
+        """:meth:`quantity` for an optional key: ``default`` when the key (or its section) is absent."""
+        parts = dotted.split('.')
+        for i in range(len(parts)):
+            self.used.add('.'.join(parts[:i + 1]))     # known (for the unknown-key check and its message)
+        cur = root
+        for part in parts:
+            if not isinstance(cur, dict) or part not in cur:
+                return float(default)
+            cur = cur[part]
+        return self.quantity(root, dotted, unit, lo, hi, lo_open, hi_open)
 
     def vector(self, root, dotted, unit, lo=-math.inf, hi=math.inf):
         q = self.node(root, dotted, dict)
@@ -279,6 +292,10 @@ def _build_engine(c, d):
         col0 = np.interp(x, nx, ny)
         y = np.concatenate(([0.0], y))
         fuel = np.column_stack((col0, fuel))
+    # optional efficiency level of the whole map (default 1: the map as given); x1.05 = every point 5 % more fuel
+    scale = c.optional_quantity(d, f'{e}.fuel_scale', '1', 1.0, 0.5, 2.0)
+    if scale != 1.0:
+        fuel = fuel * scale
     return EngineModel(n_idle, n_max, maps.resample_curve(fx, fy), maps.resample_curve(dx, dy),
                        maps.resample_map(x, y, fuel), fuel_lhv_j_per_g=lhv * 1e3, fuel_density_kg_per_l=rho_f)
 
@@ -401,10 +418,48 @@ def _check_shift_speeds(c, shift, driveline, engine):
                         f'downshift speeds that keep the input speed <= engine.max_speed ({engine.n_max_rpm:g} rpm)')
 
 
-def load_vehicle(path=None):
-    """Load, validate and assemble the vehicle (default ``config/vehicles/city_bus_18t.yaml``)."""
+def apply_overrides(doc, overrides, file='<overrides>'):
+    """Set dotted keys of a vehicle document in place: ``{'body.mass': 17000.0}`` sets ``body.mass.value`` when
+    the key is a ``{value, unit}`` quantity; an absent optional key is created as ``{value: v}`` with the unit
+    the loader expects filled in by :data:`OPTIONAL_UNITS` (else a ConfigError names the key)."""
+    for dotted, v in overrides.items():
+        parts = str(dotted).split('.')
+        cur = doc
+        for part in parts[:-1]:
+            nxt = cur.get(part) if isinstance(cur, dict) else None
+            if nxt is None and isinstance(cur, dict):
+                nxt = cur[part] = {}
+            if not isinstance(nxt, dict):
+                raise ConfigError(file, dotted, v, 'a key inside a mapping of the vehicle file')
+            cur = nxt
+        leaf = parts[-1]
+        old = cur.get(leaf)
+        if isinstance(old, dict) and 'value' in old:
+            old['value'] = v
+        elif old is None and dotted in OPTIONAL_UNITS:
+            cur[leaf] = {'value': v, 'unit': OPTIONAL_UNITS[dotted]}
+        elif old is None:
+            raise ConfigError(file, dotted, v, 'a key of the vehicle file (or an optional key: '
+                              + ', '.join(sorted(OPTIONAL_UNITS)) + ')')
+        else:
+            cur[leaf] = v
+    return doc
+
+
+# the optional quantities of a vehicle file and their units (defaults: see load_vehicle)
+OPTIONAL_UNITS = {'body.aux_engine_share': '1', 'brakes.regen_share_max': '1', 'brakes.regen_min_speed': 'km/h',
+                  'engine.fuel_scale': '1'}
+
+
+def load_vehicle(path=None, overrides=None):
+    """Load, validate and assemble the vehicle (default ``config/vehicles/city_bus_18t.yaml``).
+
+    ``overrides``: dotted keys set before validation (:func:`apply_overrides`; the calibration uses it)."""
     path = Path(path) if path is not None else config_path(DEFAULT_VEHICLE)
     d = load_yaml(path)
+    if overrides:
+        import copy
+        d = apply_overrides(copy.deepcopy(d), overrides, path)
     c = _Ctx(path)
     sv = d.get('schema_version', _MISSING)
     if sv != 1:
@@ -421,6 +476,15 @@ def load_vehicle(path=None):
         grade_rad=c.quantity(d, 'body.grade', 'rad', -0.5, 0.5),
         aux_power_w=c.quantity(d, 'body.aux_power', 'W', 0.0, 1e6),
     )
+    # optional: the share of the accessory power driven by the engine's crankshaft while it runs (default 0: all
+    # of it electric, from the traction battery, at every step); see hev_powertrain/vehicle.py
+    share = c.optional_quantity(d, 'body.aux_engine_share', '1', 0.0, 0.0, 1.0)
+    total = body['aux_power_w']
+    body['aux_power_w'] = total * (1.0 - share) if share else total
+    body['aux_engine_power_w'] = total * share
+    # optional brake blending (default: the motor may take the whole braking demand, at every speed)
+    body['regen_share_max'] = c.optional_quantity(d, 'brakes.regen_share_max', '1', 1.0, 0.0, 1.0)
+    body['regen_min_speed_mps'] = c.optional_quantity(d, 'brakes.regen_min_speed', 'km/h', 0.0, 0.0, 50.0) / 3.6
     engine = _build_engine(c, d)
     motor = _build_motor(c, d)
     battery = _build_battery(c, d)

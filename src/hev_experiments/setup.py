@@ -7,7 +7,7 @@ from setuptools import find_packages, setup
 package_name = 'hev_experiments'
 # The project keeps one config/ tree at the repository root (one source of truth); each package installs
 # the part of it that it owns into share/<package>/config so that an installed package finds its defaults.
-CONFIG_ITEMS = ['evaluation.yaml', 'sweep.yaml']
+CONFIG_ITEMS = ['evaluation.yaml', 'sweep.yaml', 'calibration.yaml']
 
 
 def _config_data_files():
@@ -46,6 +46,7 @@ setup(
             'hev-run = hev_experiments.run:main',
             'hev-sweep = hev_experiments.sweep:main',
             'hev-eval = hev_experiments.evaluate:main',
+            'hev-calibrate = hev_experiments.calibrate:main',
         ],
     },
 )

@@ -115,9 +115,10 @@ def test_boundary_line_stops_the_infeasible_region_from_creeping_up():
     fuel, p = [[0.0, 1.0]] * 6, [[0.03, 0.01]] * 6
     best, seq = brute_force(bat, fuel, p, 0.5, 1.0, 0.3, 0.9, lambda f, s: f)
     assert best == 0.0 and seq == (0,) * 6
-    opts = DPOptions(soc_lo=0.3, soc_hi=0.9, n_soc=7, terminal='linear')
+    opts = DPOptions(soc_lo=0.3, soc_hi=0.9, n_soc=7, terminal='linear', boundary_line=False)
     plain = solve_controls(toy_controls(fuel, p), bat, 0.5, opts)
     assert plain.fuel_g == pytest.approx(4.0)                    # the artefact, as documented in solve_controls
+    assert DPOptions().boundary_line                             # so the boundary line is the default
     bl = solve_controls(toy_controls(fuel, p), bat, 0.5, replace(opts, boundary_line=True))
     assert bl.fuel_g == 0.0 and list(bl.control) == [0] * 6 and bl.soc_final == pytest.approx(0.32)
     with pytest.raises(ValueError, match='boundary_line'):

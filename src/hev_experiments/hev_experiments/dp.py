@@ -63,8 +63,8 @@ the cost-to-go at the exact next SoC; infeasible -> BIG):
     J_k(s) = min_u [ fuel_k(u) + J_{k+1}(s + dSoC_k(s, u)) ]
 
 Terminal constraint (final SoC = soc0), ``DPOptions.terminal``:
-* 'shoot' (default): linear terminal value J_K(s) = lambda (soc0 - s), lambda adjusted (safeguarded
-  secant, typically 4-6 DP solves) until the forward pass ends within ``shoot_tol`` (2e-4,
+* 'shoot' (default): linear terminal value J_K(s) = lambda (soc0 - s), lambda adjusted (bracketed, then
+  ``scipy.optimize.brentq``; typically 4-6 DP solves) until the forward pass ends within ``shoot_tol`` (2e-4,
   ~2 g of fuel) of soc0.  By Everett's theorem the result is the exact fuel optimum among all sequences that
   end at the SoC it reaches; the residual is credited by Eq. 33 in xi.  lambda/(Q U_oc / Q_LHV) is the
   optimal constant co-state expressed as an EF.
@@ -223,7 +223,9 @@ class DPOptions:
     n_soc: int = 41                 # h = 0.015 over [0.3, 0.9]; refinement checked by convergence_check
     n_te: int = 16                  # uniform engine torques over the feasible interval (+ off + engine-only)
     n_regen: int = 3                # regeneration fractions linspace(1, 0, n_regen) of the Eq. 31 rule torque
-    delta: float = 1.0              # Eq. 31 delta (1.0 = moderate rule; 1.2 aggressive), capped by overload
+    delta: float = 1.2              # Eq. 31 delta while braking: up to the 1.2 overload AECMS-style may use (delta_a),
+                                    # capped by the motor's overload factor; the rated rule (delta 1) is a candidate
+                                    # too, so the DP bounds every strategy (1.0 = the rated limit only)
     allow_slip_launch: bool = True  # engine may run (clutch slipping at idle) below the idle input speed
     terminal: str = 'shoot'         # 'shoot' | 'penalty' | 'linear' (see solve_dp)
     shoot_tol: float = 2e-4         # |final SoC - soc0| accepted by the shooting (2e-4 ~ 2 g of fuel worth)
@@ -234,8 +236,9 @@ class DPOptions:
     penalty_factor: float = 10.0    # 'penalty': kappa = factor x fuel per unit SoC at 30 % fuel-to-battery
     big: float = 1e9                # cost [g] of an infeasible control / state
     scheme: str = 'linear'          # cost-to-go at the next SoC: 'linear' interpolation or 'eno2' slopes
-    boundary_line: bool = False     # track the lowest viable SoC per step exactly (see solve_controls); 'linear'
-                                    # scheme only
+    boundary_line: bool = True      # track the lowest viable SoC per step exactly (see solve_controls); 'linear'
+                                    # scheme only.  Default on (as hev-sweep has always run it): without it the
+                                    # infeasible region creeps up a cell per forced-discharge step
 
     def validate(self):
         for name, lo in (('n_soc', 3), ('n_te', 2), ('n_regen', 1)):
@@ -251,7 +254,7 @@ class DPOptions:
         if self.scheme not in ('eno2', 'linear'):
             raise ValueError(f"DPOptions: scheme must be 'eno2' or 'linear', got {self.scheme!r}")
         if self.boundary_line and self.scheme != 'linear':
-            raise ValueError("DPOptions: boundary_line needs scheme='linear'")
+            raise ValueError("DPOptions: boundary_line needs scheme='linear' (set boundary_line=False for 'eno2')")
         if not (self.penalty_factor > 0.0 and self.big > 0.0 and self.terminal_tol >= 0.0):
             raise ValueError('DPOptions: penalty_factor and big must be > 0, terminal_tol >= 0')
 
@@ -293,12 +296,13 @@ def build_controls(vehicle, demand: DemandTrace, opts: DPOptions = DPOptions()) 
     opts.validate()
     eng, mot, dl = vehicle.engine, vehicle.motor, vehicle.driveline
     aux = float(vehicle.aux_power_w)
+    aux_eng = float(getattr(vehicle, 'aux_engine_power_w', 0.0))        # engine-driven accessories (while it runs)
     K = len(demand)
     n = np.asarray(demand.n_in, dtype=float)
     t_dem = np.asarray(demand.t_traction, dtype=float)
     t_brk = np.asarray(demand.t_brake_wheel, dtype=float)
     braking = t_brk > 0.0
-    U = max(2 + opts.n_te, opts.n_regen)
+    U = max(2 + opts.n_te, opts.n_regen + (1 if opts.delta > 1.0 else 0))
     lim_m = np.asarray(mot.t_max_motoring(n), dtype=float)
     lim_g = np.asarray(mot.t_max_generating(n), dtype=float)
     te = np.zeros((K, U))
@@ -309,7 +313,8 @@ def build_controls(vehicle, demand: DemandTrace, opts: DPOptions = DPOptions()) 
     n_idle, n_emax = eng.n_idle_rpm, eng.n_max_rpm
     eng_ok = (n <= n_emax) & ((n >= n_idle) | opts.allow_slip_launch) & ~braking
     n_e = np.maximum(n, n_idle)                  # plant: idle speed with the clutch slipping below it
-    temax = np.where(n_e <= n_emax, np.asarray(eng.t_max(n_e), dtype=float), 0.0)
+    t_acc = aux_eng / (n_e * (math.pi / 30.0)) if aux_eng > 0.0 else np.zeros(K)   # their torque on the crankshaft
+    temax = np.where(n_e <= n_emax, np.maximum(np.asarray(eng.t_max(n_e), dtype=float) - t_acc, 0.0), 0.0)
     a = np.maximum(0.0, t_dem - lim_m)
     b = np.minimum(temax, t_dem + lim_g)
     # round-off tolerance: the pedal's full demand is T_e,max + T_m,max evaluated by the scalar fast paths
@@ -340,27 +345,49 @@ def build_controls(vehicle, demand: DemandTrace, opts: DPOptions = DPOptions()) 
     te[~feas & on] = 0.0
     tm[~feas] = 0.0
     on &= feas
-    # ---- braking: fractions of the Eq. 31 rule torque
+    # ---- braking: fractions of the Eq. 31 rule torque (and the rated rule when delta > 1)
     k_brake = np.array([0.0] + [abs(dl.wheel_torque(-1.0, g)) for g in range(1, dl.n_gears + 1)])[
         np.asarray(demand.gear, dtype=np.int64)]
-    delta = min(float(opts.delta), float(mot.overload_factor_max))
-    with np.errstate(divide='ignore', invalid='ignore'):
-        want = np.where(braking, t_brk / np.where(k_brake > 0, k_brake, 1.0), 0.0)
-    t_rule = np.minimum(want, delta * lim_g)
-    rf = np.linspace(1.0, 0.0, opts.n_regen)
     bi = np.nonzero(braking)[0]
     te[bi] = 0.0
     on[bi] = False
     tm[bi] = 0.0
     feas[bi] = False
-    tm[np.ix_(bi, np.arange(opts.n_regen))] = -t_rule[bi, None] * rf[None, :]
-    feas[np.ix_(bi, np.arange(opts.n_regen))] = True
+    t_b = _braking_candidates(vehicle, demand, opts, k_brake, lim_g)     # (K, n_b) motor braking torques >= 0
+    nb = t_b.shape[1]
+    tm[np.ix_(bi, np.arange(nb))] = -t_b[bi]
+    feas[np.ix_(bi, np.arange(nb))] = True
     # ---- fuel and battery power (SoC independent)
     nn = np.broadcast_to(n_e[:, None], (K, U))
-    fuel = np.where(on, np.asarray(eng.fuel_rate(nn, te), dtype=float), 0.0) * demand.dt
+    t_fuel = te + t_acc[:, None] if aux_eng > 0.0 else te
+    fuel = np.where(on, np.asarray(eng.fuel_rate(nn, t_fuel), dtype=float), 0.0) * demand.dt
     p = np.asarray(mot.elec_power(np.broadcast_to(n[:, None], (K, U)), tm), dtype=float) + aux
     return StepControls(float(demand.dt), fuel, p, feas, tm > 0.0, tm < 0.0, braking, te, tm, on,
                         t_brk, k_brake, n, short)
+
+
+def _braking_candidates(vehicle, demand, opts, k_brake, lim_g):
+    """Motor braking torques [N·m at the gearbox input, >= 0] the DP may choose at every step (K x n_b):
+    the fractions ``linspace(1, 0, n_regen)`` of the Eq. 31 rule torque min(share x demand, delta x T_gen,max) and,
+    when delta > 1, the rated rule min(share x demand, T_gen,max) (what ECMS / delta_m does), so that the DP's choice
+    set contains every strategy's.  The vehicle's brake blending applies (``regen_share_max``: the motor's axle takes
+    at most that share of the demand; no regeneration below ``regen_min_speed``), as in the plant."""
+    mot = vehicle.motor
+    t_brk = np.asarray(demand.t_brake_wheel, dtype=float)
+    share = float(getattr(vehicle, 'regen_share_max', 1.0))
+    vmin = float(getattr(vehicle, 'regen_min_speed_mps', 0.0))
+    delta = min(float(opts.delta), float(mot.overload_factor_max))
+    with np.errstate(divide='ignore', invalid='ignore'):
+        want = np.where(t_brk > 0.0, (t_brk * share if share != 1.0 else t_brk) / np.where(k_brake > 0, k_brake, 1.0),
+                        0.0)
+    if vmin > 0.0:
+        want = np.where(np.asarray(demand.speed, dtype=float) < vmin, 0.0, want)
+    rf = np.linspace(1.0, 0.0, opts.n_regen)
+    t_rule = np.minimum(want, delta * lim_g)
+    cols = [t_rule[:, None] * rf[None, :]]
+    if opts.delta > 1.0:
+        cols.append(np.minimum(want, lim_g)[:, None])
+    return np.concatenate(cols, axis=1)
 
 
 # ===================================================================================================== solver
@@ -452,6 +479,39 @@ def _battery_fns(battery):
     return sc('ocv'), sc('r_dis'), sc('r_chg'), sc('p_max_discharge'), sc('p_max_charge')
 
 
+@dataclass(frozen=True)
+class _GridModel:
+    """The battery's models on the SoC grid (columns for broadcasting against controls) and the scalars of one
+    backward pass: what every backward step needs besides the step's controls and the cost-to-go."""
+    grid: np.ndarray
+    S: np.ndarray                 # grid as a column (n_soc x 1)
+    u_oc: np.ndarray              # OCV at the grid nodes (column)
+    u2: np.ndarray
+    r_d: np.ndarray               # discharge / charge resistance (columns)
+    r_c: np.ndarray
+    p_dis: np.ndarray             # power limits (columns)
+    p_chg: np.ndarray
+    dtq: float                    # dt / Q_max [1/A]
+    lo: float
+    hi: float
+    big: float
+    bfns: tuple                   # scalar (ocv, r_dis, r_chg, p_max_discharge, p_max_charge) for the boundary line
+
+    @classmethod
+    def build(cls, battery, grid, dt, big):
+        col = lambda f: np.asarray(f(grid), dtype=float)[:, None]   # noqa: E731
+        u = col(battery.ocv)
+        return cls(grid, grid[:, None], u, u * u, col(battery.r_dis), col(battery.r_chg),
+                   col(battery.p_max_discharge), col(battery.p_max_charge), dt / battery.q_max_c,
+                   float(grid[0]), float(grid[-1]), float(big), _battery_fns(battery))
+
+    def next_soc(self, p):
+        """(next SoC from every grid node under battery powers p, the Rint discriminant) -- Eq. 9-10, forward Euler."""
+        r = np.where(p > 0.0, self.r_d, self.r_c)
+        disc = self.u2 - 4.0 * r * p
+        return self.S - (2.0 * self.dtq) * p / (self.u_oc + np.sqrt(np.maximum(disc, 0.0))), disc
+
+
 def solve_controls(ctrl: StepControls, battery, soc0, opts: DPOptions = DPOptions(), terminal_slope=0.0,
                    penalty_slope=0.0):
     """Backward DP + forward pass over precomputed controls, terminal cost
@@ -477,19 +537,11 @@ def solve_controls(ctrl: StepControls, battery, soc0, opts: DPOptions = DPOption
     t0 = time.perf_counter()
     soc0 = float(soc0)
     grid = _grid(battery, soc0, opts)
-    lo, hi = float(grid[0]), float(grid[-1])
     K, U = ctrl.shape
-    dtq = ctrl.dt / battery.q_max_c
-    u_oc = np.asarray(battery.ocv(grid), dtype=float)[:, None]
-    u2 = u_oc * u_oc
-    r_d = np.asarray(battery.r_dis(grid), dtype=float)[:, None]
-    r_c = np.asarray(battery.r_chg(grid), dtype=float)[:, None]
-    p_dis = np.asarray(battery.p_max_discharge(grid), dtype=float)[:, None]
-    p_chg = np.asarray(battery.p_max_charge(grid), dtype=float)[:, None]
-    S = grid[:, None]
+    gm = _GridModel.build(battery, grid, ctrl.dt, opts.big)
+    lo, hi, big, S = gm.lo, gm.hi, gm.big, gm.S
     h = float(grid[1] - grid[0])
     eno = opts.scheme == 'eno2'
-    big = float(opts.big)
     J = np.empty((K + 1, len(grid)))
     J[K] = penalty_slope * np.maximum(0.0, (soc0 - opts.terminal_tol) - grid) + terminal_slope * (soc0 - grid)
     pb, gen, mot, clipc = ctrl.p_batt, ctrl.generating, ctrl.motoring, ctrl.clip_charge
@@ -498,23 +550,19 @@ def solve_controls(ctrl: StepControls, battery, soc0, opts: DPOptions = DPOption
     bl = None
     if opts.boundary_line:
         bl = (np.empty(K + 1), np.empty(K + 1))          # lowest viable SoC b_k and its cost-to-go J_b
-        bfns = _battery_fns(battery)
         bl[0][K], bl[1][K] = lo, J[K][0]
         _put_boundary(grid, J[K], lo, J[K][0], big)
     for k in range(K - 1, -1, -1):
         if bl is not None:
-            J[k] = _backward_step_bl(k, ctrl, bfns, grid, J[k + 1], bl, off[k], S, u_oc, u2, r_d, r_c, p_dis,
-                                     p_chg, dtq, lo, hi, big)
+            J[k] = _backward_step_bl(k, ctrl, gm, J[k + 1], bl, off[k])
             continue
         p = pb[k][None, :]
         if clipc[k]:
-            p = np.where(gen[k][None, :], np.maximum(p, -p_chg), p)      # plant: clip, rest to friction
+            p = np.where(gen[k][None, :], np.maximum(p, -gm.p_chg), p)      # plant: clip, rest to friction
             bad = no_bad
         else:
-            bad = ((p > p_dis) & mot[k][None, :]) | ((p < -p_chg) & gen[k][None, :])
-        r = np.where(p > 0.0, r_d, r_c)
-        disc = u2 - 4.0 * r * p
-        sn = S - (2.0 * dtq) * p / (u_oc + np.sqrt(np.maximum(disc, 0.0)))     # Eq. 9-10, forward Euler
+            bad = ((p > gm.p_dis) & mot[k][None, :]) | ((p < -gm.p_chg) & gen[k][None, :])
+        sn, disc = gm.next_soc(p)                                           # Eq. 9-10, forward Euler
         bad = bad | (disc < 0.0) | (sn < lo - 1e-12) | (sn > hi + 1e-12)
         c = _next_cost(sn, S, grid, J[k + 1], h, eno) + off[k][None, :]
         c[bad] = big
@@ -570,9 +618,9 @@ def _put_boundary(grid, jk, b, jb, big):
         jk[i0 - 1] = jb + (j1 - jb) * (grid[i0 - 1] - b) / (x1 - b) if x1 - b > 1e-15 else jb
 
 
-def _backward_step_bl(k, ctrl, bfns, grid, jn, bl, off_k, S, u_oc, u2, r_d, r_c, p_dis, p_chg, dtq, lo, hi,
-                      big):
+def _backward_step_bl(k, ctrl, gm: _GridModel, jn, bl, off_k):
     """One backward step with the boundary line (see solve_controls): J_k on the grid, and b_k, J_b(k)."""
+    grid, lo, hi, big, dtq = gm.grid, gm.lo, gm.hi, gm.big, gm.dtq
     b1 = float(bl[0][k + 1])
     p = ctrl.p_batt[k]
     gen, mot = ctrl.generating[k], ctrl.motoring[k]
@@ -580,13 +628,11 @@ def _backward_step_bl(k, ctrl, bfns, grid, jn, bl, off_k, S, u_oc, u2, r_d, r_c,
     # grid nodes (as without the boundary line, with the boundary-aware interpolation)
     pg = p[None, :]
     if clip:
-        pg = np.where(gen[None, :], np.maximum(pg, -p_chg), pg)
+        pg = np.where(gen[None, :], np.maximum(pg, -gm.p_chg), pg)
         bad = np.zeros(pg.shape, dtype=bool)
     else:
-        bad = ((pg > p_dis) & mot[None, :]) | ((pg < -p_chg) & gen[None, :])
-    r = np.where(pg > 0.0, r_d, r_c)
-    disc = u2 - 4.0 * r * pg
-    sn = S - (2.0 * dtq) * pg / (u_oc + np.sqrt(np.maximum(disc, 0.0)))
+        bad = ((pg > gm.p_dis) & mot[None, :]) | ((pg < -gm.p_chg) & gen[None, :])
+    sn, disc = gm.next_soc(pg)
     bad = bad | (disc < 0.0) | (sn > hi + 1e-12)
     c = _interp_bl(sn, grid, jn, b1, big) + off_k[None, :]
     c[bad] = 2.0 * big
@@ -599,7 +645,7 @@ def _backward_step_bl(k, ctrl, bfns, grid, jn, bl, off_k, S, u_oc, u2, r_d, r_c,
             bl[0][k], bl[1][k] = lo, float(jk[0])
             return jk
     else:
-        ocv, rd, rc, pdis, pchg = bfns
+        ocv, rd, rc, pdis, pchg = gm.bfns
         u = ocv(b1)
         if clip:
             pb = np.where(gen, np.maximum(p, -pchg(b1)), p)
@@ -694,41 +740,53 @@ def initial_slope(vehicle, soc0):
     return charge_value_g_per_soc(vehicle.battery, soc0, eng.fuel_lhv_j_per_g, eta_e * 0.9)
 
 
+class _Converged(Exception):
+    """Raised inside the root finder's function once |SoC_f - target| <= shoot_tol (or the solve budget is spent)."""
+
+
 def _shoot(ctrl, battery, soc0, opts, lam0, target):
-    """Terminal slope lambda with final SoC = target (+- shoot_tol): safeguarded secant on lambda (the final
-    SoC increases with lambda); a step that leaves the bracket found so far is replaced by regula falsi."""
-    log = []
+    """Terminal slope lambda with final SoC = target (+- shoot_tol).  The final SoC is non-decreasing in lambda: the
+    root is bracketed by steps of 3, 6, 12, ... % from lam0 (SoC_f is steep in lambda), then found by
+    ``scipy.optimize.brentq``; the search stops as soon as a solve ends within shoot_tol of the target, or after
+    ``shoot_max_iter`` DP solves (then the closest solve is returned, ``shoot_converged`` False).  Every solve is
+    cached by lambda, so the root finder's re-evaluation of the bracket ends costs nothing."""
+    from scipy.optimize import brentq
+    log, seen = [], {}
+    best = []
 
-    def run(lam):
+    def g(lam):
+        lam = float(lam)
+        if lam in seen:
+            return seen[lam]
+        if len(log) >= opts.shoot_max_iter:
+            raise _Converged
         r = solve_controls(ctrl, battery, soc0, opts, terminal_slope=lam)
-        log.append((float(lam), r.soc_final, r.fuel_g))
-        return r.soc_final - target, r
+        log.append((lam, r.soc_final, r.fuel_g))
+        e = r.soc_final - target
+        seen[lam] = e
+        if not best or abs(e) < abs(best[0][0]):
+            best[:] = [(e, r)]
+        if abs(e) <= opts.shoot_tol:
+            raise _Converged
+        return e
 
-    tol = opts.shoot_tol
-    la = float(lam0)
-    ga, ra = run(la)
-    best = (ga, ra)
-    lo = (la, ga) if ga < 0.0 else None          # (lambda, g) with g < 0
-    hi = (la, ga) if ga > 0.0 else None
-    lb = la * (0.97 if ga > 0.0 else 1.03)       # small first step: SoC_f is steep in lambda
-    while abs(best[0]) > tol and len(log) < opts.shoot_max_iter:
-        gb, rb = run(lb)
-        if abs(gb) < abs(best[0]):
-            best = (gb, rb)
-        if gb < 0.0 and (lo is None or lb > lo[0]):
-            lo = (lb, gb)
-        if gb > 0.0 and (hi is None or lb < hi[0]):
-            hi = (lb, gb)
-        lc = lb - gb * (lb - la) / (gb - ga) if gb != ga else math.nan
-        if lo is not None and hi is not None:
-            if not (min(lo[0], hi[0]) < lc < max(lo[0], hi[0])):
-                lc = lo[0] - lo[1] * (hi[0] - lo[0]) / (hi[1] - lo[1])
-        elif not math.isfinite(lc) or not (0.7 * lb <= lc <= 1.4 * lb):
-            lc = lb * (1.4 if gb < 0.0 else 0.7) if not math.isfinite(lc) else min(max(lc, 0.7 * lb), 1.4 * lb)
-        la, ga, lb = lb, gb, lc
-    res = best[1]
+    try:
+        a = float(lam0)
+        ga = g(a)
+        frac = 0.03
+        b = a * (1.0 - frac) if ga > 0.0 else a * (1.0 + frac)
+        gb = g(b)
+        while ga * gb > 0.0:
+            a, ga = b, gb
+            frac = min(2.0 * frac, 0.5)
+            b = a * (1.0 - frac) if ga > 0.0 else a * (1.0 + frac)
+            gb = g(b)
+        brentq(g, min(a, b), max(a, b), xtol=1e-9 * abs(a), rtol=1e-12, maxiter=opts.shoot_max_iter)
+    except _Converged:
+        pass
+    res = best[0][1]
     res.shoot_log = log
-    res.shoot_converged = abs(best[0]) <= tol
+    res.shoot_converged = abs(best[0][0]) <= opts.shoot_tol
     return res
 
 

@@ -31,6 +31,7 @@ class RunSpec:
     soc0: float = 0.6
     period_s: float = 1.0
     model_file: str = ''
+    drivers_config: str = ''        # '' = config/drivers.yaml
     ecms_overrides: dict = dataclasses.field(default_factory=dict)
 
     @property
@@ -52,6 +53,8 @@ class RunSpec:
         """Parameters of each node for the same run (hev-run passes them with -p)."""
         plant = dict(cycle=self.cycle, driver=self.driver, seed=int(self.seed), dt=self.dt, soc0=self.soc0,
                      t_end=float(self.t_end), vehicle_config=self.vehicle_config)
+        if self.drivers_config:
+            plant['drivers_config'] = self.drivers_config
         ecms = dict(strategy=self.strategy, lambda_style=float(self.lambda_style), s0=float(self.s0), dt=self.dt,
                     period_s=self.period_s, vehicle_config=self.vehicle_config, **self.ecms_overrides)
         rec = dict(period_s=self.period_s, model_file=self.model_file)
@@ -68,7 +71,7 @@ class OfflineResult:
 
 def _load_driver(spec: RunSpec):
     from hev_plant_sim.drivers import load_driver
-    drv = load_driver(spec.driver)
+    drv = load_driver(spec.driver, spec.drivers_config or None)
     if spec.seed >= 0:
         drv.seed = int(spec.seed)
     return drv

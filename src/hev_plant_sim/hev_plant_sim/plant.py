@@ -394,6 +394,7 @@ class Plant:
             flags |= CLIP_BRAKE_NEGATIVE
         if self._blend_rule and tm < 0.0 and te + tm < 0.0:
             tm, tb, flags = self._blend(tm, tb, v, gear, flags)
+            tm_cmd = tm                                # what the battery clip below may still hand to the brakes
         # --- battery power limits (Eq. 8-10): reduce the motor torque, never the auxiliary load
         p_m = self._pel(n_in, tm)
         p_b = p_m + self._aux

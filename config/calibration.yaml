@@ -74,7 +74,7 @@ calibration:
       lo: 150.0
       hi: 350.0
       fit: false
-      why: 2-5 C pulse charge of a 70 Ah power cell (ours 250 A = 3.6 C); not fitted: at s = 2.5 regeneration stays below the limit (sensitivity reported)
+      why: 2-5 C pulse charge of a 70 Ah power cell (ours 250 A = 3.6 C); not fitted, at s = 2.5 regeneration stays below the limit (sensitivity reported)
     - key: driver.aggressive.oscillation_decel_mps2
       lo: 0.4
       hi: 1.5

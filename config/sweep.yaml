@@ -1,23 +1,26 @@
 # Default batch sweep of hev-sweep (hev_experiments.sweep): drivers x strategies x lambda on the offline path,
 # plus the two benchmarks (DP optimum, hindsight-best constant EF). Command-line options override these.
-# Every number says where it comes from (PLAN.md).
+# Every number says where it comes from.
 sweep:
   cycle: ccbc
   # the paper's five evaluation drivers (Sec. V, Tables III-V), config/drivers.yaml
   drivers: [moderate-1, moderate-2, moderate-3, aggressive-1, aggressive-2]
-  # strategy tokens:  ecms_fixed = constant EF s = ecms_fixed_s (Table III);  ecms = constant EF, s0 derived from
-  # the maps (hev_ecms_controller.strategies.derive_s0; our analogue of the paper's s0 = 2.6 of Tables IV-V);
+  # strategy tokens:  ecms_fixed = constant EF s = ecms_fixed_s (Table III);  ecms = constant EF s0 (below; the
+  # paper's s0 = 2.6 of Tables IV-V);
   # aecms_soc = Eq. 29;  aecms_style = Eq. 30 at every lambda of `lambdas`;  aecms_style_soc = both (ours) at
   # style_soc_lambda
   strategies: [ecms_fixed, ecms, aecms_soc, aecms_style, aecms_style_soc]
+  s0: 2.6                      # s0 of ecms / aecms_soc / aecms_style(_soc): the paper's Tables IV-V (<= 0: derived
+                               # from the maps, hev_ecms_controller.strategies.derive_s0)
   ecms_fixed_s: 2.5            # Table III: ECMS with s = 2.5
   lambdas: [0.05, 0.10, 0.15]  # Tables IV-V: lambda = 0.05 / 0.10 / 0.15
   style_soc_lambda: 0.15       # lambda = 0.15 was the paper's best (Table IV)
   soc0: 0.6                    # SoC_ref = 0.6 (paper Sec. IV/V): every run starts at the reference
   dp:
     enabled: true
-    delta: 1.0                 # Eq. 31 delta of the DP's regeneration: the rated charging torque (delta_m), see
-                               # sweep.py "DP benchmark" for why not the short-time 1.2
+    delta: 1.2                 # Eq. 31 delta of the DP's regeneration: up to the 1.2 overload AECMS-style may use
+                               # (delta_a), the rated rule among the choices, so the DP bounds every strategy
+                               # (sweep.py "DP benchmark"); 1.0 = the rated limit only
     boundary_line: true        # dp.DPOptions.boundary_line: without it, the infeasible region creeps up one SoC
                                # cell per forced-discharge step (aggressive drivers: the DP burnt 20 % more than
                                # the ECMS at the same final SoC); with it, 41 SoC points are converged (moderate-2,

@@ -47,6 +47,7 @@ setup(
             'hev-sweep = hev_experiments.sweep:main',
             'hev-eval = hev_experiments.evaluate:main',
             'hev-calibrate = hev_experiments.calibrate:main',
+            'hev-ablation = hev_experiments.ablation:main',
         ],
     },
 )

@@ -82,7 +82,7 @@ class Parameter:
 
 @dataclass(frozen=True)
 class MetricSpec:
-    key: str                 # key of hev_experiments.metrics.compute_metrics (or one added here, see _run_metrics)
+    key: str                 # key of hev_experiments.metrics.compute_metrics (or one added here, see run_metrics)
     label: str
     tol_abs: float = 0.0     # band half-width in the metric's unit ...
     tol_rel: float = 0.0     # ... or relative to the paper's value
@@ -222,6 +222,10 @@ def load_calibration_config(path=None) -> CalibrationConfig:
                 raise CalibrationConfigError(path, f'{key}.paper.{k}', pv[k], 'a metric of calibration.metrics: '
                                              + ', '.join(sorted(names)))
         vals = {k: _fnum(path, f'{key}.paper.{k}', v) for k, v in pv.items()}
+        for k, v in vals.items():
+            if v == 0.0 and next(m for m in metrics if m.key == k).tol_rel > 0:
+                raise CalibrationConfigError(path, f'{key}.paper.{k}', v, 'a non-zero value (its band is relative: '
+                                             'tol_rel; use tol_abs for a metric whose target is 0)')
         targets.append(Target(t['driver'], str(t.get('label', t['driver'])), vals))
     if len({t.driver for t in targets}) != len(targets):
         raise CalibrationConfigError(path, 'calibration.targets', [t.driver for t in targets], 'each driver once')
@@ -433,17 +437,20 @@ def braking_bounds(trace, vehicle):
     return float(np.sum(f_brk * 0.5 * (v0 + v1)) * dt), float(np.mean(f_brk) / 1000.0)
 
 
-def _run_metrics(task):
-    """One offline run -> its metrics (compute_metrics + the run-mean friction force + the physical caps)."""
+def run_metrics(task):
+    """One offline run -> its metrics (compute_metrics + the run-mean friction force + the physical caps).
+    ``task``: (vehicle file, vehicle overrides, drivers file or '', driver, cycle, strategy, s0, t_end[, lambda])."""
     from hev_powertrain.config import load_vehicle
 
     from .metrics import compute_metrics
     from .offline import RunSpec, run_offline
     from .run import nominal_voltage
-    veh_path, overrides, drivers_file, driver, cycle, strategy, s0, t_end = task
+    veh_path, overrides, drivers_file, driver, cycle, strategy, s0, t_end = task[:8]
+    lam = task[8] if len(task) > 8 else 0.15
     cyc, model, const = _worker_resources(cycle)
     veh = load_vehicle(veh_path, overrides=overrides)
-    spec = RunSpec(driver=driver, strategy=strategy, s0=s0, cycle=cycle, t_end=t_end, drivers_config=drivers_file)
+    spec = RunSpec(driver=driver, strategy=strategy, s0=s0, cycle=cycle, t_end=t_end, drivers_config=drivers_file,
+                   lambda_style=lam)
     r = run_offline(spec, vehicle=veh, model=model, cycle=cyc)
     m = compute_metrics(r.trace, veh.battery.capacity_ah, nominal_voltage(veh), const)
     fb = np.asarray(r.trace['mech_brake_force_n'], float)
@@ -542,19 +549,25 @@ class Evaluator:
         if todo:
             t0 = time.perf_counter()
             tasks = [self._task(points[i], drivers[j]) for i, j in todo]
-            if self.jobs > 1 and len(tasks) > 1:
-                if self._pool is None:
-                    import multiprocessing
-                    self._pool = ProcessPoolExecutor(self.jobs, mp_context=multiprocessing.get_context('spawn'))
-                results = list(self._pool.map(_run_metrics, tasks))
-            else:
-                results = [_run_metrics(t) for t in tasks]
-            for (i, j), m in zip(todo, results):
+
+            def keep(n, m):                  # written as soon as it is done: an interrupted batch resumes
+                i, j = todo[n]
                 f = self.cache / f'{keys[i][j]}.json'
                 tmp = f.with_name(f.name + '.tmp')
                 tmp.write_text(json.dumps({'values': points[i], 'driver': drivers[j], 'metrics': m}, sort_keys=True))
                 tmp.replace(f)
                 out[i][j] = m
+            if self.jobs > 1 and len(tasks) > 1:
+                from concurrent.futures import as_completed
+                if self._pool is None:
+                    import multiprocessing
+                    self._pool = ProcessPoolExecutor(self.jobs, mp_context=multiprocessing.get_context('spawn'))
+                futs = {self._pool.submit(run_metrics, t): n for n, t in enumerate(tasks)}
+                for f in as_completed(futs):
+                    keep(futs[f], f.result())
+            else:
+                for n, t in enumerate(tasks):
+                    keep(n, run_metrics(t))
             self.n_runs += len(todo)
             self.wall_runs_s += time.perf_counter() - t0
         self.n_points += len(points)

@@ -29,6 +29,8 @@ TABLE_ROWS = (
     ('recognised_aggressive_share', 'recognised aggressive share [% of active s]', '{:.1f}', 100.0),
     ('accuracy_moderate', 'recognition accuracy, moderate [%] (Eq. 26)', '{:.1f}', 100.0),
     ('accuracy_aggressive', 'recognition accuracy, aggressive [%] (Eq. 26)', '{:.1f}', 100.0),
+    ('hindsight_s', 'hindsight-best constant EF s*', '{:.3f}', 1.0),
+    ('dp_costate_as_ef', 'DP co-state as an EF', '{:.3f}', 1.0),
     ('wall_s', 'wall time [s]', '{:.1f}', 1.0),
     ('real_time_factor', 'real-time factor', '{:.1f}', 1.0),
 )
@@ -53,8 +55,10 @@ def comparison_table(labels, metrics_list, rows=TABLE_ROWS) -> str:
 
 
 def write_report(out: Path, results: list[dict], figures: bool = True, title: str = 'run',
-                 extra_md: str = '') -> None:
-    """results: [{'spec': RunSpec, 'metrics': dict, 'trace': dict, 'bag': str?}]"""
+                 extra_md: str = '', room: list | None = None) -> None:
+    """results: [{'spec': RunSpec, 'metrics': dict, 'trace': dict, 'bag': str?}]; room: the benchmark columns of
+    hev_experiments.room ([{'label', 'driver', 'metrics'}]: DP optimum, hindsight-best constant EF), also written to
+    benchmarks.json."""
     from .run import dump_json
     out = Path(out)
     dump_json(out / 'metrics.json', {r['spec'].label: {'spec': vars(r['spec']), 'metrics': r['metrics'],
@@ -67,7 +71,12 @@ def write_report(out: Path, results: list[dict], figures: bool = True, title: st
                   'bag is truncated); their metrics cover only what was recorded — '
                   + '; '.join(f"{r['spec'].label}: {r['metrics'].get('partial_reason', '')}" for r in results
                               if r['metrics'].get('partial')) + '\n')
-    md.append(comparison_table(labels, [r['metrics'] for r in results]))
+    room = room or []
+    md.append(comparison_table(labels + [b['label'] for b in room],
+                               [r['metrics'] for r in results] + [b['metrics'] for b in room]))
+    if room:
+        dump_json(out / 'benchmarks.json', {b['label']: b['metrics'] for b in room})
+        md.append(_room_md(results, room))
     base = {r['spec'].driver: r['metrics'] for r in results if r['spec'].strategy == 'ecms'}
     lines = []
     for r in results:
@@ -85,6 +94,29 @@ def write_report(out: Path, results: list[dict], figures: bool = True, title: st
         names = make_figures(out, results)
         md.append('\n## Figures\n\n' + '\n'.join(f'![{n}]({n})' for n in names) + '\n')
     (out / 'report.md').write_text('\n'.join(md))
+
+
+def _room_md(results, room) -> str:
+    """How much room there was: every run's xi against the DP optimum and the hindsight-best constant EF."""
+    lines = ['\n## How much room there was (benchmarks, computed offline from the ECMS run)\n',
+             '*DP-optimum*: the global fuel optimum over the trajectory the ECMS run drove (its delivered torque), '
+             'ending at SoC_f = SoC0, regeneration up to the 1.2 overload (a bound on every strategy: '
+             'hev_experiments.dp). *hindsight*: the constant EF whose ECMS run ends at SoC_ref, found after the fact. '
+             'Gap = (ξ − ξ_DP) / ξ_DP (Eq. 33 for both).\n']
+    for b in room:
+        dp = b['metrics'] if b['label'].endswith('DP-optimum') else None
+        if dp is None or not dp.get('xi_l_per_100km'):
+            continue
+        x0 = dp['xi_l_per_100km']
+        for r in [r for r in results if r['spec'].driver == b['driver']] + \
+                [h for h in room if h['driver'] == b['driver'] and h is not b]:
+            m = r['metrics']
+            lab = r['spec'].label if 'spec' in r else r['label']
+            if m.get('xi_l_per_100km') is not None:
+                lines.append(f"- {lab}: ξ {m['xi_l_per_100km']:.2f} L/100 km (SoC_f {m['soc_final']:.4f}) → "
+                             f"{100 * (m['xi_l_per_100km'] - x0) / x0:+.2f} % above the DP optimum "
+                             f"({x0:.2f} L/100 km, SoC_f {dp['soc_final']:.4f})")
+    return '\n'.join(lines) + '\n'
 
 
 def make_figures(out: Path, results: list[dict]) -> list[str]:

@@ -38,6 +38,8 @@ def _parser():
     p.add_argument('--in-process', action='store_true', help='all nodes in one process and executor')
     p.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID [a private one]')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+    p.add_argument('--no-benchmarks', action='store_true',
+                   help='skip the DP-optimum and hindsight-EF columns (offline, ~1 min of CPU per ECMS driver)')
     return p
 
 
@@ -292,7 +294,19 @@ def main(argv=None) -> int:
         m = r['metrics']
         print(f'  {r["spec"].label}: xi = {m["xi_l_per_100km"]:.2f} L/100 km, SoC_f = {m["soc_final"]:.4f}, '
               f'{m["wall_s"]:.1f} s wall ({m["real_time_factor"]:.1f}x real time)')
-    write_report(out, results, figures=not args.no_figures, title='hev-run: the graph')
+    room = []
+    if not args.no_benchmarks:
+        from .room import room_rows
+        t_b = time.monotonic()
+        print('hev-run: benchmarks (DP optimum, hindsight-best constant EF) for the ECMS driver(s), offline ...',
+              flush=True)
+        room = room_rows(results, jobs=1 if args.in_process else 2)
+        for b in room:
+            m = b['metrics']
+            if m.get('xi_l_per_100km') is not None:
+                print(f'  {b["label"]}: xi = {m["xi_l_per_100km"]:.2f} L/100 km, SoC_f = {m["soc_final"]:.4f}')
+        print(f'  ({time.monotonic() - t_b:.1f} s)')
+    write_report(out, results, figures=not args.no_figures, title='hev-run: the graph', room=room)
     print(f'hev-run: done in {time.monotonic() - t_all:.1f} s -> {out}/report.md, {out}/metrics.json')
     return 0
 

@@ -38,9 +38,10 @@ DP benchmark (``hev_experiments.dp``)
   Why (b): Eq. 33 credits charge at 1 / (Q eta_e eta_m) with eta_e eta_m = 0.36 (config/evaluation.yaml), i.e. at
   an EF of 2.78, not at the optimum's marginal value of charge (the co-state as an EF, reported), so on xi alone a
   strategy that over-charges can look better than the optimum.
-* regeneration at delta = 1.0 (the rated charging torque; config/sweep.yaml ``dp.delta``): the 1.2 overload of
-  Eq. 31 is a short-time rating that the DP, without a thermal model, could use at every stop; AECMS-style uses it
-  while the driver is aggressive, so on aggressive drivers it may beat this DP by the extra recovered energy.
+* regeneration up to delta = 1.2 (config/sweep.yaml ``dp.delta``, the DP's default): the Eq. 31 overload that
+  AECMS-style may use while the driver is aggressive, with the rated rule (delta = 1) and less among the DP's
+  choices, so that every strategy is inside the DP's choice set and the gap to the DP is a gap to a bound.  (The
+  DP, without a thermal model, may use the overload at every stop: a bound, not a drivable policy.)
 """
 from __future__ import annotations
 
@@ -80,7 +81,8 @@ class SweepConfig:
     style_soc_lambda: float = 0.15
     soc0: float = 0.6
     dp_enabled: bool = True
-    dp_delta: float = 1.0
+    dp_delta: float = 1.2
+    strategy_s0: float = 0.0     # s0 of the ecms / aecms_* variants (<= 0: derived from the maps)
     dp_boundary_line: bool = True
     dp_demand_source: str = 'delivered'
     equal_soc: str = 'all'
@@ -105,7 +107,7 @@ def _num(file, key, v, lo, hi):
 
 
 _SWEEP_KEYS = {'cycle', 'drivers', 'strategies', 'ecms_fixed_s', 'lambdas', 'style_soc_lambda', 'soc0', 'dp',
-               'hindsight'}
+               'hindsight', 's0'}
 _DP_KEYS = {'enabled', 'delta', 'boundary_line', 'demand_source', 'equal_soc', 'frontier_max_gap',
             'frontier_max_bracket', 'max_solves', 'lambda_max_ef'}
 _HS_KEYS = {'enabled', 's_lo', 's_hi', 'soc_target', 'tol', 'max_runs'}
@@ -157,6 +159,8 @@ def load_sweep_config(path=None) -> SweepConfig:
     for key, lo, hi in (('ecms_fixed_s', 0.5, 6.0), ('style_soc_lambda', 0.0, 2.0), ('soc0', 0.3, 0.9)):
         if key in d:
             kw[key] = _num(path, f'sweep.{key}', d[key], lo, hi)
+    if 's0' in d:
+        kw['strategy_s0'] = _num(path, 'sweep.s0', d['s0'], 0.0, 6.0)
     if 'enabled' in dp:
         kw['dp_enabled'] = bool(dp['enabled'])
     if 'boundary_line' in dp:
@@ -233,8 +237,10 @@ def lam_key(lam):
 
 
 def build_variants(cfg: SweepConfig) -> list[Variant]:
-    """The strategy variants of a sweep, in the fixed order of STRATEGY_TOKENS then lambda."""
+    """The strategy variants of a sweep, in the fixed order of STRATEGY_TOKENS then lambda.  ``cfg.strategy_s0``
+    (config ``sweep.s0``; 2.6 = the paper's Tables IV-V) is the s0 of every variant but ecms_fixed (<= 0: derived)."""
     out = []
+    s0 = cfg.strategy_s0 if cfg.strategy_s0 > 0 else 0.0
     for tok in STRATEGY_TOKENS:
         if tok not in cfg.strategies:
             continue
@@ -242,16 +248,16 @@ def build_variants(cfg: SweepConfig) -> list[Variant]:
             s = cfg.ecms_fixed_s
             out.append(Variant(f'ecms_s{s:g}', 'ecms', s, 0.0, f'ECMS (s = {s:g})'))
         elif tok == 'ecms':
-            out.append(Variant('ecms_s0', 'ecms', 0.0, 0.0, 'ECMS (s0)'))
+            out.append(Variant('ecms_s0', 'ecms', s0, 0.0, f'ECMS (s0{f" = {s0:g}" if s0 > 0 else ""})'))
         elif tok == 'aecms_soc':
-            out.append(Variant('aecms_soc', 'aecms_soc', 0.0, 0.0, 'AECMS-SoC (Eq. 29)'))
+            out.append(Variant('aecms_soc', 'aecms_soc', s0, 0.0, 'AECMS-SoC (Eq. 29)'))
         elif tok == 'aecms_style':
             for lam in sorted(set(cfg.lambdas)):
-                out.append(Variant(f'aecms_style_l{lam_key(lam)}', 'aecms_style', 0.0, lam,
+                out.append(Variant(f'aecms_style_l{lam_key(lam)}', 'aecms_style', s0, lam,
                                    f'AECMS-style λ={lam:g}'))
         else:
             lam = cfg.style_soc_lambda
-            out.append(Variant(f'aecms_style_soc_l{lam_key(lam)}', 'aecms_style_soc', 0.0, lam,
+            out.append(Variant(f'aecms_style_soc_l{lam_key(lam)}', 'aecms_style_soc', s0, lam,
                                f'AECMS-style+SoC λ={lam:g}'))
     return out
 
@@ -1013,9 +1019,9 @@ def check_style_near_dp(gaps, drivers, style, limit=3.0):
 
 
 def check_dp_lower_bound(gaps, drivers, names, tol_pct=0.05):
-    """Self-check of the DP: a strategy with the same regeneration rule (delta = 1: ECMS, AECMS-SoC, the hindsight
-    ECMS) on the same trajectory cannot burn less than the DP at its own final SoC (gap (b) >= 0, up to the
-    frontier bracket and ``tol_pct``)."""
+    """Self-check of the DP: a strategy whose regeneration is among the DP's choices (every strategy for the default
+    delta = 1.2; ECMS, AECMS-SoC and the hindsight ECMS for delta = 1) on the same trajectory cannot burn less than
+    the DP at its own final SoC (gap (b) >= 0, up to the frontier bracket and ``tol_pct``)."""
     viol, worst = {}, None
     for d in drivers:
         for n in names:
@@ -1027,8 +1033,8 @@ def check_dp_lower_bound(gaps, drivers, names, tol_pct=0.05):
             worst = v if worst is None else min(worst, v)
             if v < -(br + tol_pct):
                 viol[f'{d}/{n}'] = v
-    return {'id': 'dp_lower_bound', 'title': 'DP at equal final SoC ≤ every δ = 1 strategy (ECMS, AECMS-SoC, '
-                                             'hindsight ECMS): the benchmark is a lower bound',
+    return {'id': 'dp_lower_bound', 'title': 'DP at equal final SoC ≤ every strategy whose regeneration is among the '
+                                             'DP\'s choices (' + ', '.join(names) + '): the benchmark is a lower bound',
             'values': viol if viol else {'lowest gap (b) [%]': worst},
             'verdict': NA if worst is None else (PASS if not viol else FAIL)}
 
@@ -1444,7 +1450,7 @@ def claim_reasons(claims, metrics, drivers, groups, gaps, style, dp, hindsight, 
                          'value of charge at those final SoCs is only ' + _list(lam, '{:.2f}')
                          + ' (DP co-state as an EF): on ξ the deficit costs more than the fuel it saved')
             if all(x is not None and y is not None for x, y in b3.values()):
-                r.append('on fuel at equal final SoC (gap (b) to the δ = 1 DP) the AECMS-style is no worse than '
+                r.append('on fuel at equal final SoC (gap (b) to the DP) the AECMS-style is no worse than '
                          f"{c['base']}: " + ', '.join(f'{d}: {x:+.2f} % vs {y:+.2f} %' for d, (x, y) in b3.items()))
         if c['id'] == 5:
             r.append('the 1.2 overload applies only while the recognised level is aggressive and only where the rated '
@@ -1453,8 +1459,8 @@ def claim_reasons(claims, metrics, drivers, groups, gaps, style, dp, hindsight, 
             neg = {d: c['gap_fuel_equal_soc_pct'][d] for d in drivers
                    if (c['gap_fuel_equal_soc_pct'].get(d) or 0) < 0}
             if neg:
-                r.append('negative gaps (' + _list(neg, '{:+.2f} %') + '): AECMS-style\'s 1.2 overload regeneration '
-                         'recovers braking energy the δ = 1 DP may not, so that DP is no lower bound for it')
+                r.append('negative gaps (' + _list(neg, '{:+.2f} %') + '): with a DP δ below 1.2, AECMS-style\'s 1.2 '
+                         'overload recovers braking energy that DP may not, so it is no lower bound for it')
         if c['id'] == 'calibration':
             v = c['values']
             raw = {d: m(d, c.get('variant', ''), 'fuel_l_per_100km_raw') for d in v}
@@ -1494,8 +1500,8 @@ def compose_report(out, cfg, variants, metrics, drivers, groups, dp, dp_eq, hind
     if 'ecms_s0' in {v.key for v in variants}:
         s0s = sorted({round(metrics[d]['ecms_s0']['s0_used'], 6) for d in drivers if 'ecms_s0' in metrics[d]})
         cols, rows, paper = table_iv(metrics, drivers, variants)
-        md.append(f'## Table IV analogue — ξ of ECMS(s0 = {", ".join(f"{s:.4f}" for s in s0s)}, derived) vs '
-                  'AECMS-style\n')
+        md.append(f'## Table IV analogue — ξ of ECMS(s0 = {", ".join(f"{s:.4f}" for s in s0s)}'
+                  f'{", derived" if cfg.strategy_s0 <= 0 else ""}) vs AECMS-style\n')
         md.append(md_table(cols, rows + paper))
         md.append('(CSV: `table_iv.csv`; improvement = (ξ_ECMS − ξ_AECMS) / ξ_ECMS; paper: s0 = 2.6.)\n')
         if best is not None:
@@ -1770,8 +1776,8 @@ def _run_sweep(cfg: SweepConfig, out: Path, jobs: int, figures: bool, progress: 
         if v and v in metrics[drivers[0]]:
             checks.append(check_calibration(metrics, drivers, groups, v))
     if dp:
-        checks.append(check_dp_lower_bound(gaps, drivers, [v.key for v in variants if v.strategy in
-                                                           ('ecms', 'aecms_soc')] + ['hindsight_ecms']))
+        inside = [v.key for v in variants if cfg.dp_delta >= 1.2 or v.strategy in ('ecms', 'aecms_soc')]
+        checks.append(check_dp_lower_bound(gaps, drivers, inside + ['hindsight_ecms']))
     if style_key and dp:
         checks.append(check_style_near_dp(gaps, drivers, style_key))
     soc_v = next((v.key for v in variants if v.strategy == 'aecms_style_soc'), None)

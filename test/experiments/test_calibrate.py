@@ -1,0 +1,110 @@
+"""hev-calibrate: it recovers a synthetic target (tiny problem: one driver, 60 s of the CCBC, two parameters), its
+outputs (fitted vehicle file, report, residuals, PNG), the resumable cache, and bad input as a one-line error."""
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from hev_experiments import calibrate as C
+from hev_powertrain.config import load_vehicle
+from hev_powertrain.paths import config_path
+
+BASE = str(config_path('vehicles/city_bus_18t_v1.yaml'))
+TRUTH = {'body.aux_power': 3000.0, 'battery.capacity': 60.0}
+T_END = 60.0
+
+
+def _write_cfg(tmp: Path, paper: dict, **over) -> Path:
+    doc = {'calibration': {
+        'base_vehicle': BASE, 'cycle': 'ccbc', 'strategy': 'ecms', 's0': 2.5, 't_end': T_END,
+        'fitted_name': 'synthetic_bus',
+        'solver': {'max_nfev': 10, 'diff_step': 0.05, 'sens_step': 0.1},
+        'metrics': {'soc_final': {'label': 'final SoC', 'tol_abs': 1.0e-4},
+                    'xi_l_per_100km': {'label': 'xi', 'tol_rel': 0.005}},
+        'targets': [{'driver': 'moderate-1', 'label': 'synthetic', 'paper': paper}],
+        'parameters': [
+            {'key': 'body.aux_power', 'lo': 0.0, 'hi': 10000.0, 'why': 'synthetic: the electric accessory load'},
+            {'key': 'battery.capacity', 'lo': 50.0, 'hi': 90.0, 'why': 'synthetic: the pack capacity'}],
+    }}
+    for k, v in over.items():
+        doc['calibration'][k] = v
+    p = tmp / 'calibration.yaml'
+    p.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return p
+
+
+@pytest.fixture(scope='module')
+def truth_metrics():
+    return C.run_metrics((BASE, TRUTH, '', 'moderate-1', 'ccbc', 'ecms', 2.5, T_END))
+
+
+def test_recovers_a_synthetic_target_and_resumes_from_its_cache(tmp_path, truth_metrics, capsys):
+    paper = {'soc_final': truth_metrics['soc_final'], 'xi_l_per_100km': truth_metrics['xi_l_per_100km']}
+    cfg = _write_cfg(tmp_path, paper)
+    out = tmp_path / 'out'
+    assert C.main(['--config', str(cfg), '-o', str(out), '--jobs', '1']) == 0
+    doc = json.loads((out / 'result.json').read_text())
+    fitted = {p['key']: p['fitted'] for p in doc['parameters']}
+    assert fitted['body.aux_power'] == pytest.approx(3000.0, rel=0.01)      # from the base's 6000 W
+    assert fitted['battery.capacity'] == pytest.approx(60.0, rel=0.01)      # from the base's 70 Ah
+    assert doc['cost_fitted'] < 1e-2 * doc['cost_base']
+    assert all(r['within'] for r in doc['residuals'])
+    # the fitted configuration: a NEW vehicle file, comments kept, that loads with the fitted values
+    veh_file = out / 'fitted' / 'synthetic_bus.yaml'
+    text = veh_file.read_text()
+    assert 'calibrated by hev-calibrate (was 6000.0)' in text and '# Table I, loaded mass m' in text
+    veh = load_vehicle(veh_file)
+    assert veh.aux_power_w == pytest.approx(fitted['body.aux_power']) and veh.name == 'synthetic_bus'
+    assert veh.battery.capacity_ah == pytest.approx(fitted['battery.capacity'])
+    report = (out / 'report.md').read_text()
+    assert '## Residuals' in report and '## Sensitivity' in report and 'body.aux_power' in report
+    assert (out / 'calibration.png').stat().st_size > 10000
+    assert (out / 'residuals.csv').read_text().count('\n') == 3             # header + 2 metrics
+    err = capsys.readouterr().err
+    assert 'eval   1: cost' in err                                          # progress lines
+    # resumable and deterministic: the same command replays the cache (no new run) and gives the same fit
+    out2 = tmp_path / 'out2'
+    assert C.main(['--config', str(cfg), '-o', str(out2), '--jobs', '1', '--cache', str(out / 'cache'),
+                   '--no-figures']) == 0
+    doc2 = json.loads((out2 / 'result.json').read_text())
+    assert doc2['timing']['runs'] == 0 and doc2['timing']['cached'] > 0
+    assert [p['fitted'] for p in doc2['parameters']] == [p['fitted'] for p in doc['parameters']]
+    assert doc2['residuals'] == doc['residuals']
+
+
+def test_physical_cap_excludes_an_unreachable_braking_target(truth_metrics):
+    """A paper braking energy above what the trajectory dissipates at the wheels is reported, not fitted."""
+    cfg = C.CalibrationConfig(
+        parameters=(C.Parameter('body.aux_power', 0.0, 1e4, 'x'),),
+        metrics=(C.MetricSpec('mech_brake_energy_j', 'E', tol_rel=0.25, bound='brake_energy_wheel_j'),),
+        targets=(C.Target('moderate-1', 'p', {'mech_brake_energy_j': 1e9}),))
+    row, = C.residual_rows(cfg, {'moderate-1': truth_metrics})
+    assert not row['fitted'] and 'physical cap' in row['why']
+    assert truth_metrics['brake_energy_wheel_j'] >= truth_metrics['mech_brake_energy_j']
+
+
+@pytest.mark.parametrize('edit, expect', [
+    ({'parameters': [{'key': 'body.aux_power', 'lo': 0.0, 'hi': 1e4}]}, "parameters[0].why"),
+    ({'parameters': [{'key': 'body.aux_power', 'lo': 5.0, 'hi': 1.0, 'why': 'w'}]}, 'a bound above lo'),
+    ({'parameters': [{'key': 'body.aux_power', 'lo': 0.0, 'hi': 1e4, 'why': 'w', 'start': 2e4}]}, 'parameters[0].start'),
+    ({'parameters': [{'key': 'body.aux_power', 'lo': 0.0, 'hi': 1e4, 'why': 'w', 'fit': False}]}, 'fit: true'),
+    ({'parameters': [{'key': 'body.no_such_key', 'lo': 0.0, 'hi': 1.0, 'why': 'w'}]}, 'body.no_such_key'),
+    ({'lambdas': [1]}, "calibration.lambdas"),
+    ({'targets': [{'driver': 'nobody', 'paper': {'soc_final': 0.6}}]}, 'nobody'),
+    ({'targets': [{'driver': 'moderate-1', 'paper': {'soc_fnal': 0.6}}]}, 'paper.soc_fnal'),
+    ({'metrics': {'soc_final': {'tol_abs': 0.01, 'tol_rel': 0.1}}}, 'exactly one of tol_abs / tol_rel'),
+])
+def test_bad_input_is_a_one_line_error(tmp_path, capsys, edit, expect):
+    cfg = _write_cfg(tmp_path, {'soc_final': 0.6, 'xi_l_per_100km': 40.0}, **edit)
+    assert C.main(['--config', str(cfg), '-o', str(tmp_path / 'o'), '--jobs', '1', '--max-nfev', '1']) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith('hev-calibrate: ') and expect in err and '\n' not in err and 'Traceback' not in err
+
+
+def test_bad_command_line_and_missing_file(tmp_path, capsys):
+    assert C.main(['--config', str(tmp_path / 'missing.yaml')]) == 2
+    assert 'missing.yaml' in capsys.readouterr().err
+    cfg = _write_cfg(tmp_path, {'soc_final': 0.6, 'xi_l_per_100km': 40.0})
+    assert C.main(['--config', str(cfg), '--jobs', '0']) == 2
+    assert "'--jobs'" in capsys.readouterr().err

@@ -310,7 +310,7 @@ def base_values(cfg):
 
 
 def _fmt_num(v):
-    r = float(f'{v:.6g}')
+    r = float(f'{v:.10g}')          # the value evaluated (calibrate._point): the file holds exactly the fitted point
     return repr(int(r)) + '.0' if r == int(r) and abs(r) < 1e15 else repr(r)
 
 

@@ -28,8 +28,10 @@ trace under every control sequence -- the premise that makes a DP over a fixed t
 
 Models (the plant's, ``hev_plant_sim.plant``; same hev_powertrain maps)
 ----------------------------------------------------------------------
-* engine fuel (Eq. 4) ``EngineModel.fuel_rate(n_e, T_e)`` when on (idle fuel at T_e = 0), 0 when off;
-  0 <= T_e <= T_e,max(n_e); the engine can run only while n_e <= n_max.
+* engine fuel (Eq. 4) ``EngineModel.fuel_rate(n_e, T_e + T_acc)`` when on (idle fuel at T_e = 0), 0 when off;
+  0 <= T_e <= T_e,max(n_e) - T_acc; the engine can run only while n_e <= n_max.  T_acc = P_acc / w_e: the
+  engine-driven accessories of the vehicle (optional ``body.aux_engine_share``, default none), which stop with
+  the engine, as in the plant.
 * clutch / launch (Eq. 11-12, the plant's model): below the idle speed the engine runs at idle with the
   clutch slipping, passing its torque unchanged (T_e <= T_e,max(n_idle)), the motor turns at n_in; fuel at
   (n_idle, T_e).  ``DPOptions.allow_slip_launch=False`` forbids the engine below idle speed (then the motor
@@ -42,10 +44,13 @@ Models (the plant's, ``hev_plant_sim.plant``; same hev_powertrain maps)
   while generating, would be clipped by the plant (demand not met) and is infeasible; SoC must stay inside
   the grid (default the battery's operating window [soc_min, soc_max], which the plant enforces).
 * regenerative braking (Eq. 31): the motor takes up to delta x its charging-torque limit
-  (min(braking demand at the motor, delta T_gen,max(n)), delta = ``DPOptions.delta`` (1.0 = the moderate
-  ECMS rule), capped by the motor's overload factor), the friction brakes the rest.  The DP may also choose
-  less regeneration: controls are the fractions ``linspace(1, 0, n_regen)`` of that rule torque, so the rule
-  itself (fraction 1) is always a candidate.  A charge power beyond ``p_max_charge(SoC)`` is clipped to it,
+  (min(braking demand at the motor, delta T_gen,max(n)), delta = ``DPOptions.delta`` (default 1.2: the overload
+  AECMS-style may use while the driver is aggressive; 1.0 = the rated limit), capped by the motor's overload
+  factor), the friction brakes the rest.  The DP may also choose less regeneration: controls are the fractions
+  ``linspace(1, 0, n_regen)`` of that rule torque and, for delta > 1, the rated rule itself (what ECMS does), so
+  every strategy's braking is among the DP's choices and the DP bounds them all.  The vehicle's brake blending
+  (optional keys: the motor's axle takes at most ``regen_share_max`` of the demand, nothing below
+  ``regen_min_speed``) applies as in the plant.  A charge power beyond ``p_max_charge(SoC)`` is clipped to it,
   the rest going to the friction brakes -- exactly the plant's brake blending.  The engine is off while
   braking (idling would only burn fuel: the DP has no start cost).
 
@@ -746,8 +751,8 @@ class _Converged(Exception):
 
 def _shoot(ctrl, battery, soc0, opts, lam0, target):
     """Terminal slope lambda with final SoC = target (+- shoot_tol).  The final SoC is non-decreasing in lambda: the
-    root is bracketed by steps of 3, 6, 12, ... % from lam0 (SoC_f is steep in lambda), then found by
-    ``scipy.optimize.brentq``; the search stops as soon as a solve ends within shoot_tol of the target, or after
+    root is bracketed from lam0 (a 3 % first step, SoC_f is steep in lambda, then secant extrapolation), then found
+    by ``scipy.optimize.brentq``; the search stops as soon as a solve ends within shoot_tol of the target, or after
     ``shoot_max_iter`` DP solves (then the closest solve is returned, ``shoot_converged`` False).  Every solve is
     cached by lambda, so the root finder's re-evaluation of the bracket ends costs nothing."""
     from scipy.optimize import brentq
@@ -773,13 +778,17 @@ def _shoot(ctrl, battery, soc0, opts, lam0, target):
     try:
         a = float(lam0)
         ga = g(a)
-        frac = 0.03
-        b = a * (1.0 - frac) if ga > 0.0 else a * (1.0 + frac)
+        b = a * (0.97 if ga > 0.0 else 1.03)         # small first step: SoC_f is steep in lambda
         gb = g(b)
-        while ga * gb > 0.0:
+        while ga * gb > 0.0:                          # not bracketed yet: secant extrapolation, 0.5-4x the last step
+            step = b - a
+            sec = b - gb * step / (gb - ga) if gb != ga else math.nan
+            nxt = b + (min(max(sec - b, 0.5 * step), 4.0 * step) if step > 0 else
+                       max(min(sec - b, 0.5 * step), 4.0 * step)) if math.isfinite(sec) else b + 2.0 * step
+            if nxt <= 0.0:
+                nxt = 0.5 * b                         # the co-state stays positive
             a, ga = b, gb
-            frac = min(2.0 * frac, 0.5)
-            b = a * (1.0 - frac) if ga > 0.0 else a * (1.0 + frac)
+            b = nxt
             gb = g(b)
         brentq(g, min(a, b), max(a, b), xtol=1e-9 * abs(a), rtol=1e-12, maxiter=opts.shoot_max_iter)
     except _Converged:

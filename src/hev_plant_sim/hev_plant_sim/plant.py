@@ -36,6 +36,13 @@
 * **brake blending**: the command's friction torque is applied as given (negative -> 0, flagged);
   braking that the command asked of the motor but the plant had to clip (motor or battery limit)
   is handed to the friction brakes (bit ``REGEN_TO_FRICTION``), so a braking command is never lost.
+  Optional vehicle keys (``brakes.regen_share_max``, ``brakes.regen_min_speed``; defaults: 1 and 0 = no
+  rule): the motor brakes the driven axle only, so it may take at most that share of the braking torque at
+  the wheels, and nothing below the minimum speed; the excess goes to the friction brakes (same bit).
+* **accessories**: the electric part (``Vehicle.aux_power_w``) is drawn from the battery at every step; the
+  engine-driven part (``Vehicle.aux_engine_power_w``, optional key ``body.aux_engine_share``, default 0) loads
+  the running engine's crankshaft (T_acc = P / w_e: less torque for the clutch, fuel at T_e + T_acc) and
+  stops with the engine.
 
 Every clip is done the way an ECU would do it (saturate to the physical limit, NaN -> 0) and is
 REPORTED in ``PlantOutput.clip_flags`` (bit mask, :data:`CLIP_NAMES`) and counted in

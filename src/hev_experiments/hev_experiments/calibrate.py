@@ -147,6 +147,20 @@ def _unknown(file, where, m, allowed):
                                          'one of the keys ' + ', '.join(sorted(allowed)))
 
 
+def _maps(path, d, name, allowed):
+    """(dotted key, mapping) of every item of the non-empty list ``calibration.<name>``, keys checked."""
+    items = d.get(name)
+    if not isinstance(items, list) or not items:
+        raise CalibrationConfigError(path, f'calibration.{name}', items,
+                                     'a non-empty list of mappings with ' + ', '.join(sorted(allowed)))
+    for i, m in enumerate(items):
+        key = f'calibration.{name}[{i}]'
+        if not isinstance(m, dict):
+            raise CalibrationConfigError(path, key, m, 'a mapping')
+        _unknown(path, key, m, allowed)
+        yield key, m
+
+
 def load_calibration_config(path=None) -> CalibrationConfig:
     """Read and validate ``config/calibration.yaml`` (every mistake: file, key, value, what is allowed)."""
     from hev_powertrain.config import load_yaml
@@ -203,15 +217,8 @@ def load_calibration_config(path=None) -> CalibrationConfig:
                                   _fnum(path, f'{key}.weight', m.get('weight', 1.0), 0.0, 100.0), b))
     names = {m.key for m in metrics}
     # targets
-    ts = d.get('targets')
-    if not isinstance(ts, list) or not ts:
-        raise CalibrationConfigError(path, 'calibration.targets', ts, 'a non-empty list of {driver, label, paper}')
     targets = []
-    for i, t in enumerate(ts):
-        key = f'calibration.targets[{i}]'
-        if not isinstance(t, dict):
-            raise CalibrationConfigError(path, key, t, 'a mapping')
-        _unknown(path, key, t, {'driver', 'label', 'paper'})
+    for key, t in _maps(path, d, 'targets', {'driver', 'label', 'paper'}):
         if not isinstance(t.get('driver'), str):
             raise CalibrationConfigError(path, f'{key}.driver', t.get('driver'), 'a driver name')
         pv = t.get('paper')
@@ -230,15 +237,8 @@ def load_calibration_config(path=None) -> CalibrationConfig:
     if len({t.driver for t in targets}) != len(targets):
         raise CalibrationConfigError(path, 'calibration.targets', [t.driver for t in targets], 'each driver once')
     # parameters
-    ps = d.get('parameters')
-    if not isinstance(ps, list) or not ps:
-        raise CalibrationConfigError(path, 'calibration.parameters', ps, 'a non-empty list of {key, lo, hi, why}')
     params = []
-    for i, p in enumerate(ps):
-        key = f'calibration.parameters[{i}]'
-        if not isinstance(p, dict):
-            raise CalibrationConfigError(path, key, p, 'a mapping')
-        _unknown(path, key, p, _PARAM_KEYS)
+    for key, p in _maps(path, d, 'parameters', _PARAM_KEYS):
         k = p.get('key')
         if not isinstance(k, str) or not re.fullmatch(r'[A-Za-z_][\w]*(\.[\w]+)+', k):
             raise CalibrationConfigError(path, f'{key}.key', k, "a dotted key such as 'body.aux_power' or "
@@ -603,9 +603,11 @@ def residual_rows(cfg: CalibrationConfig, metrics: dict):
 
 
 def residuals(cfg, metrics):
-    """The fitted residual vector (weight * (ours - paper) / tol) of the rows that are fitted."""
-    return np.array([row['weight'] * row['residual'] for row in residual_rows(cfg, metrics) if row['fitted']],
-                    dtype=float)
+    """The residual vector of the fit: weight * (ours - paper) / tol for every row of weight > 0, and 0 for a row
+    whose paper value is above its physical cap at this point (constant length, so the optimiser sees one problem;
+    such a row cannot be reached by moving the plant's parameters: the cap belongs to the trajectory)."""
+    return np.array([row['weight'] * row['residual'] if row['fitted'] else 0.0
+                     for row in residual_rows(cfg, metrics) if row['weight'] > 0], dtype=float)
 
 
 # ================================================================================================ the fit

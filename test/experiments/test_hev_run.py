@@ -52,6 +52,13 @@ def test_run_folder_is_complete(run_folder):
     assert set(metrics) == {'moderate-3_aecms_style-lambda0.15', 'moderate-3_ecms'}
     report = (run_folder / 'report.md').read_text()
     assert 'equivalent fuel consumption' in report and 'AECMS against ECMS' in report
+    # how much room there was: the DP optimum and the hindsight-best constant EF for the ECMS driver (offline)
+    bench = json.loads((run_folder / 'benchmarks.json').read_text())
+    dp = bench['moderate-3_DP-optimum']
+    hs = next(v for k, v in bench.items() if k.startswith('moderate-3_ecms-hindsight'))
+    assert abs(dp['soc_final'] - 0.6) <= 2e-4 and math.isfinite(dp['xi_l_per_100km'])
+    assert hs['hindsight_runs'] >= 1 and math.isfinite(hs['xi_l_per_100km'])
+    assert 'How much room there was' in report and 'moderate-3_DP-optimum' in report
     for png in ('speed_tracking.png', 'style_levels.png', 'ef_soc_fuel.png', 'engine_points.png',
                 'mode_shares.png'):
         assert (run_folder / png).stat().st_size > 10_000, png

@@ -7,7 +7,7 @@ calibration:
   cycle: ccbc                   # the paper's cycle (Fig. 9)
   strategy: ecms
   s0: 2.5                       # Table III: ECMS with s = 2.5
-  fitted_name: city_bus_18t_paper
+  fitted_name: city_bus_18t      # installed as config/vehicles/city_bus_18t.yaml, the shipped default (README)
   solver:
     max_nfev: 12                # residual evaluations of least_squares (each Jacobian adds one run per parameter)
     diff_step: 0.05             # Jacobian step: 5 % of each parameter's range (the runs are piecewise smooth: engine

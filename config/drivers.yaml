@@ -16,7 +16,8 @@ styles:
     # < 1 m/s^2 service braking; below the cycle's +0.91 m/s^2 peaks, so the driver lags the lead when
     # it pulls away, smooths its speed profile and catches up at the next stop
     max_accel_mps2: 0.5
-    comfort_decel_mps2: 0.8
+    # calibrated by hev-calibrate (was 0.8): service braking of a calm city-bus driver with standing passengers, 0.6-1.2 m/s^2
+    comfort_decel_mps2: 0.9095046
     max_decel_mps2: 3.0          # braking a calm driver still uses when the gap closes unexpectedly
     desired_speed_mps: 22.2      # 80 km/h: well above the cycle's 60 km/h so the free-road term rarely binds
     time_headway_s: 1.8          # the "two-second rule" regime of calm drivers
@@ -68,7 +69,8 @@ styles:
     # recognition window mostly sees one phase (shorter cycles blur the 1-s means: 6 m / 1.5 s gave ~2 s phases)
     oscillation_accel_mps2: 1.5  # closing: lead + 1.5 m/s^2 (W99 CC7 is 0.25 for an average driver; 1.5 = about
                                  # the bus's full-throttle capability at 30 km/h, i.e. the pedal goes to the floor)
-    oscillation_decel_mps2: 0.8  # dropping back: lead - 0.8 m/s^2 (at least; more if the IDM wants more): lifts off
+    # calibrated by hev-calibrate (was 0.8): dropping-back deceleration of the aggressive action-point following
+    oscillation_decel_mps2: 0.7168154  # dropping back: lead - 0.72 m/s^2 (at least; more if the IDM wants more): lifts off
                                  # and brakes lightly, mostly within regenerative braking (1.5 sent too much of the
                                  # dropping back to the friction brakes, see pedal_gain); the closing phase at +1.5
                                  # keeps the wide aggressive throttle/acceleration distributions of Fig. 10

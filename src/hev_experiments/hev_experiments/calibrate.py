@@ -949,6 +949,15 @@ def _parser():
     return p
 
 
+def _shown(path):
+    """A config file as the user knows it: relative to the config root ('config/calibration.yaml') when inside it."""
+    from hev_powertrain.paths import config_path
+    try:
+        return 'config/' + Path(path).resolve().relative_to(Path(config_path('.')).resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def run(cfg: CalibrationConfig, out: Path, cache=None, jobs=2, sens=True, figures=True, write_vehicle=None,
         write_drivers=None, log=None) -> Calibration:
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
@@ -973,7 +982,7 @@ def run(cfg: CalibrationConfig, out: Path, cache=None, jobs=2, sens=True, figure
     write_outputs(cal, out, timing, figures)
     reasons = {p.key: p.why.split(';')[0] for p in cfg.fitted}
     fit_keys = {p.key for p in cfg.fitted}
-    header = [f'# FITTED by hev-calibrate ({cfg.source}) to the paper\'s Table III (ECMS s = {cfg.s0:g}); base '
+    header = [f'# FITTED by hev-calibrate ({_shown(cfg.source)}) to the paper\'s Table III (ECMS s = {cfg.s0:g}); base '
               f'{_base_vehicle_path(cfg).name}.', '# Residuals, sensitivity and bounds: the calibration report '
               '(report.md of its run folder). Fitted values are marked "calibrated" below.']
     vals_v = {k: v for k, v in cal.fitted.items() if k in fit_keys and not k.startswith(DRIVER_PREFIX)}

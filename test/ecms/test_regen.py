@@ -65,8 +65,11 @@ def test_small_brake_all_regenerative(vehicle):
     c = EcmsController(vehicle, EcmsParams(strategy='aecms_style', s0=2.6))
     r = c.step(0.0, 0.02, v, g, 0.6, style_level=2)
     k = abs(vehicle.driveline.wheel_torque(-1.0, g))
-    assert r.t_friction_brake_wheel == 0.0
-    assert r.t_motor == pytest.approx(-r.t_brake_demand_wheel / k)
+    # all of it the motor's axle may take (brake blending: the vehicle's regen_share_max of the demand), the rest
+    # to the friction brakes (none with ideal blending, share 1)
+    share = vehicle.regen_share_max
+    assert r.t_motor == pytest.approx(-share * r.t_brake_demand_wheel / k)
+    assert r.t_friction_brake_wheel == pytest.approx((1.0 - share) * r.t_brake_demand_wheel, abs=1e-9)
 
 
 def test_style_regen_off_for_plain_ecms(vehicle):

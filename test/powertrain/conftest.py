@@ -12,6 +12,13 @@ def vehicle():
     return load_vehicle()
 
 
+@pytest.fixture(scope='session')
+def vehicle_v1():
+    """The bus before the Table III calibration: its maps as generated (engine.fuel_scale 1) and the hand-chosen
+    driveline efficiency 0.92, the numbers the hand calculations below use."""
+    return load_vehicle(config_path('vehicles/city_bus_18t_v1.yaml'))
+
+
 @pytest.fixture
 def cfg_copy(tmp_path):
     """A writable copy of config/vehicles/ -> (yaml path, loaded dict, save(dict) function)."""

@@ -7,8 +7,8 @@ from hev_powertrain.battery import BatteryLimitError
 
 
 # ------------------------------------------------------------------------------------------------ engine
-def test_engine_point(vehicle):
-    e = vehicle.engine
+def test_engine_point(vehicle, vehicle_v1):
+    e = vehicle_v1.engine
     # Willans model at n = 1500 rpm, T = 450 N*m (a node of the generated table):
     #   T_fric = 73 + 4.6*1.5 = 79.9 N*m;  eta_ind = 0.539 - 0.0576*(-0.03)^2 = 0.538948
     #   enrichment 1 + 0.1445*(450/600)^2 = 1.081281;  w = 157.0796 rad/s
@@ -25,10 +25,17 @@ def test_engine_point(vehicle):
     assert math.isinf(e.bsfc_s(800.0, 0.0))
     assert e.fuel_rate(np.array([800.0, 1500.0]), np.array([0.0, 450.0]), on=np.array([False, True])).tolist() \
         == pytest.approx([0.0, 3.9109], abs=2e-4)
+    # the shipped default applies its calibrated efficiency level (engine.fuel_scale) to the whole map, idle included
+    import yaml
+    from hev_powertrain.paths import config_path
+    scale = yaml.safe_load(config_path('vehicles/city_bus_18t.yaml').read_text())['engine']['fuel_scale']['value']
+    assert 0.95 <= scale <= 1.05                                 # the bounds of config/calibration.yaml
+    for n, t in ((1500.0, 450.0), (800.0, 0.0), (2200.0, 300.0)):
+        assert vehicle.engine.fuel_rate_s(n, t) == pytest.approx(scale * e.fuel_rate_s(n, t), rel=1e-12)
 
 
-def test_engine_calibration_targets(vehicle):
-    e = vehicle.engine
+def test_engine_calibration_targets(vehicle_v1):
+    e = vehicle_v1.engine                                          # the map as generated (the default scales it)
     p, n_p = e.peak_power()
     assert p == pytest.approx(125e3, abs=2e3)                  # Table I 125 kW
     assert 2200 <= n_p <= 2600

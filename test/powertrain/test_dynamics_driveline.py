@@ -28,8 +28,9 @@ def test_grade_and_inverse(vehicle):
     assert np.allclose(dynamics.road_load_force_np(v, 0.0, vehicle), [1765.8, 1948.0708])
 
 
-def test_input_speed_and_wheel_torque(vehicle):
-    d = vehicle.driveline
+def test_input_speed_and_wheel_torque(vehicle, vehicle_v1):
+    assert 0.88 <= vehicle.driveline.eta_i <= 0.95                  # the default's calibrated eta_i, in its bounds
+    d = vehicle_v1.driveline                                        # eta_i = 0.92 for the hand numbers
     assert d.gear_ratios == (6.25, 3.583, 2.22, 1.36, 1.0, 0.74) and d.final_drive == 6.17
     # Eq. 14, gear 3 at 30 km/h: 8.3333/0.5715 * 2.22 * 6.17 = 199.73 rad/s -> * 60/(2 pi) = 1907.27 rpm
     assert d.n_in_rpm(30 / 3.6, 3) == pytest.approx(1907.27, abs=0.01)

@@ -114,11 +114,11 @@ def _digest():
     from hev_powertrain.config import DEFAULT_VEHICLE
     from hev_powertrain.paths import config_path
     from hev_style_recognizer.defaults import default_model_path
+    from .calibrate import vehicle_map_files
     h = hashlib.sha256()
     vp = Path(config_path(DEFAULT_VEHICLE))
-    refs = sorted(set(re.findall(r'\bfile:\s*([^,}\s]+)', vp.read_text(encoding='utf-8'))))
     for f in [vp, Path(config_path('drivers.yaml')), Path(config_path('ecms_controller.yaml')),
-              Path(default_model_path())] + [vp.parent / r for r in refs]:
+              Path(default_model_path())] + vehicle_map_files(vp):
         h.update(f.read_bytes())
     return h.hexdigest()
 

@@ -482,6 +482,22 @@ def _driver_file_for(cfg, dvals, tmpdir):
     return str(p)
 
 
+def vehicle_map_files(path):
+    """The map files a vehicle YAML references (``file:`` entries of its tables), sorted."""
+    from hev_powertrain.config import load_yaml
+    refs = set()
+
+    def walk(node):
+        if isinstance(node, dict):
+            for k, v in node.items():
+                if k == 'file' and isinstance(v, str):
+                    refs.add(v)
+                else:
+                    walk(v)
+    walk(load_yaml(path))
+    return [Path(path).parent / r for r in sorted(refs)]
+
+
 # ================================================================================================ evaluator
 class Evaluator:
     """Metrics of parameter vectors (physical values, ``{key: value}``) for every target driver, in parallel over
@@ -507,8 +523,7 @@ class Evaluator:
         h = hashlib.sha256()
         vp = _base_vehicle_path(self.cfg)
         files = [vp, _drivers_path(self.cfg), Path(default_model_path())]
-        refs = re.findall(r'\bfile:\s*([^,}\s]+)', vp.read_text(encoding='utf-8'))
-        files += [vp.parent / r for r in sorted(set(refs))]
+        files += vehicle_map_files(vp)
         for f in files:
             h.update(str(f.name).encode())
             h.update(Path(f).read_bytes() if Path(f).exists() else b'')

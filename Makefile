@@ -6,7 +6,9 @@
 PYTHON ?= $(shell command -v python3.11 || command -v python3.12 || command -v python3.10 || command -v python3)
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
-PKGS   := $(sort $(wildcard src/*/setup.py))
+# hev_experiments last: it sits on top of the others (and owns console scripts that moved to it, which an older
+# version of another package would otherwise remove when that package is reinstalled after it)
+PKGS   := $(filter-out src/hev_experiments/setup.py,$(sort $(wildcard src/*/setup.py))) src/hev_experiments/setup.py
 STAMP  := $(VENV)/.installed
 
 .PHONY: venv demo test bench sweep clean
@@ -15,7 +17,7 @@ venv: $(STAMP)
 
 # pip 26 installs our ament_python packages editable through PEP 660 (console scripts in .venv/bin); older pips
 # fall back to `setup.py develop`, which honours setup.cfg's script_dir=$$base/lib/<pkg> (the colcon layout).
-$(STAMP): requirements.txt build-constraints.txt $(PKGS)
+$(STAMP): requirements.txt build-constraints.txt $(PKGS) $(wildcard src/*/setup.cfg)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q pip==26.3
 	$(PY) -m pip install -q -r requirements.txt

@@ -8,7 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>  <!-- ParameterDescriptor (dynamically typed, validated parameters) -->
+  <exec_depend>hev_node_base</exec_depend>
   <exec_depend>hev_msgs_py</exec_depend>
   <exec_depend>hev_powertrain</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

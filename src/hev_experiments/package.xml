@@ -4,8 +4,8 @@
   <name>hev_experiments</name>
   <version>0.1.0</version>
   <description>Experiment runner of the HEV graph: hev-run (the three nodes + recorder in lockstep), hev-sweep (offline
-  batch path), metrics (Eq. 32-33, Tables III-V), the dynamic-programming optimum, report and figures; and the launch
-  file of the graph.</description>
+  batch path), metrics (Eq. 32-33, Tables III-V), the dynamic-programming optimum, report and figures; hev-style-train / hev-style-eval (the recogniser's training data from the
+  closed loop); and the launch file of the graph.</description>
   <maintainer email="maintainers@hev-aecms.invalid">HEV AECMS maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -16,6 +16,7 @@
   <exec_depend>hev_style_recognizer</exec_depend>
   <exec_depend>hev_ecms_controller</exec_depend>
   <exec_depend>hev_bag_tools</exec_depend>
+  <exec_depend>hev_node_base</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

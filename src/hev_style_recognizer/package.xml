@@ -7,17 +7,12 @@
   <maintainer email="maintainers@hev-aecms.invalid">HEV AECMS maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rclpy</exec_depend>             <!-- the node only -->
+  <exec_depend>hev_node_base</exec_depend>     <!-- the node only -->
   <exec_depend>hev_msgs_py</exec_depend>
-  <!-- used by the hev-style-train / hev-style-eval tools: offline simulation of drivers, bag reading -->
-  <exec_depend>hev_powertrain</exec_depend>
-  <exec_depend>hev_plant_sim</exec_depend>
-  <exec_depend>hev_ecms_controller</exec_depend>  <!-- tools: the closed loop that makes the training data -->
-  <exec_depend>hev_bag_tools</exec_depend>
+  <exec_depend>hev_powertrain</exec_depend>    <!-- config lookup, ConfigError, parameter checks -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

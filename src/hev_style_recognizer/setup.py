@@ -1,51 +1,8 @@
-"""ament_python package hev_style_recognizer (also pip-installable, editable, into the project's venv)."""
-import os
-from glob import glob
+"""ament_python package hev_style_recognizer: metadata, data files and console scripts are declared in setup.cfg.
 
-from setuptools import find_packages, setup
+Data files: the project keeps one config/ tree at the repository root (one source of truth); each package
+installs its part of it into share/<package>/config, so that an installed package finds its defaults.
+"""
+from setuptools import setup
 
-package_name = 'hev_style_recognizer'
-# The project keeps one config/ tree at the repository root (one source of truth); each package installs
-# the part of it that it owns into share/<package>/config so that an installed package finds its defaults.
-CONFIG_ITEMS = ['style_model.json', 'style_recognizer.yaml']
-
-
-def _config_data_files():
-    """data_files entries (share dir, [files]) for this package's part of ../../config."""
-    out = {}
-    for item in CONFIG_ITEMS:
-        path = os.path.join('..', '..', 'config', item)
-        files = [path] if os.path.isfile(path) else glob(os.path.join(path, '**', '*'), recursive=True)
-        for f in files:
-            if os.path.isfile(f):
-                rel = os.path.relpath(os.path.dirname(f), os.path.join('..', '..', 'config'))
-                dest = os.path.normpath(os.path.join('share', package_name, 'config', rel))
-                out.setdefault(dest, []).append(f)
-    return sorted(out.items())
-
-
-setup(
-    name=package_name,
-    version='0.1.0',
-    packages=find_packages(exclude=['test']),
-    data_files=[
-        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
-        ('share/' + package_name, ['package.xml']),
-        *[(d, sorted(glob(os.path.join('launch', '*')))) for d in ['share/' + package_name + '/launch']
-          if glob(os.path.join('launch', '*'))],
-        *_config_data_files(),
-    ],
-    install_requires=['setuptools'],
-    zip_safe=True,
-    maintainer='HEV AECMS maintainers',
-    maintainer_email='maintainers@hev-aecms.invalid',
-    description='Driving-style recogniser (KDE + Bayes + entropy weights) and its node.',
-    license='Apache-2.0',
-    entry_points={
-        'console_scripts': [
-            'style_recognizer = hev_style_recognizer.node:main',
-            'hev-style-train = hev_style_recognizer.tools:train_main',
-            'hev-style-eval = hev_style_recognizer.tools:eval_main',
-        ],
-    },
-)
+setup()

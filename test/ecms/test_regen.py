@@ -1,7 +1,7 @@
 """Regenerative braking (Eq. 31): δ_a = 1.2 only while aggressive, capped by the overload factor."""
 import pytest
 
-from hev_ecms_controller import modes
+from hev_msgs_py.data import MODE_NAMES, OperatingMode
 from hev_ecms_controller.config import EcmsParams
 from hev_ecms_controller.ecms import EcmsController
 from hev_ecms_controller.regen import regen_delta, regen_split
@@ -47,7 +47,7 @@ def test_delta_only_while_aggressive(vehicle, level, expect_delta):
     assert r.regen_delta == expect_delta
     assert r.t_motor == pytest.approx(-expect_delta * lim, rel=1e-9)
     assert r.t_friction_brake_wheel == pytest.approx(r.t_brake_demand_wheel - k * expect_delta * lim)
-    assert r.mode == modes.REGEN_BRAKING
+    assert r.mode == OperatingMode.REGEN_BRAKING
     assert r.battery_power_w < 0
 
 

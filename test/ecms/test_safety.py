@@ -6,7 +6,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hev_ecms_controller import modes
+from hev_msgs_py.data import MODE_NAMES, OperatingMode
 from hev_ecms_controller.config import EcmsParams
 from hev_ecms_controller.ecms import EcmsController
 from hev_ecms_controller.strategies import STRATEGIES
@@ -31,7 +31,7 @@ def _check(c, vehicle, r):
     for name in ('t_engine', 't_motor', 't_friction_brake_wheel', 'ef', 'fuel_rate_gps', 'battery_power_w',
                  't_demand_in', 't_brake_demand_wheel', 'cost_gps', 'regen_delta'):
         assert math.isfinite(getattr(r, name)), name
-    assert r.mode in modes.MODE_NAMES
+    assert r.mode in MODE_NAMES
     assert isinstance(r.engine_on, bool) and isinstance(r.infeasible, bool)
     last = c.guard.last                      # the inputs actually used (held if rejected)
     v, g, soc = last['speed'], last['gear'], last['soc']

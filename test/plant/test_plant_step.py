@@ -4,6 +4,8 @@ import math
 import pytest
 from plant_helpers import AUX_W, ETA, FINAL, FUEL_IDLE, FUEL_PER_NM, OCV, R_INT, R_WHEEL, RATIOS, make_vehicle, rpm
 
+from hev_msgs_py.data import MODE_NAMES
+from hev_msgs_py.data import OperatingMode as OM
 from hev_plant_sim import plant as P
 from hev_plant_sim.plant import BatteryLimitError, Plant, PlantCommand
 
@@ -36,7 +38,7 @@ def test_one_step_acceleration_from_known_torque(vehicle):
     assert n == pytest.approx(1402.1, abs=0.05)
     assert out.n_engine == pytest.approx(n) and out.n_motor == pytest.approx(n)
     assert out.fuel_rate_gps == pytest.approx(FUEL_IDLE + FUEL_PER_NM * 400.0)   # 4.5 g/s
-    assert out.mode == P.HYBRID and out.clip_flags == 0 and out.gear == 4
+    assert out.mode == OM.HYBRID and out.clip_flags == 0 and out.gear == 4
 
 
 def test_regenerative_torque_uses_reverse_driveline_efficiency(vehicle):
@@ -45,7 +47,7 @@ def test_regenerative_torque_uses_reverse_driveline_efficiency(vehicle):
     out = p.step(PlantCommand(0.0, -300.0, 0.0, False))
     f_wheel = -300.0 * RATIOS[3] * FINAL / ETA / R_WHEEL          # reverse power flow: / eta
     assert out.accel == pytest.approx((f_wheel - resist(10.0)) / (DELTA * M), rel=1e-12)
-    assert out.mode == P.REGEN_BRAKING
+    assert out.mode == OM.REGEN_BRAKING
     assert out.battery_power == pytest.approx(-300.0 * rpm(10.0, 4) * math.pi / 30.0 * 0.9 + AUX_W)
 
 
@@ -62,7 +64,7 @@ def test_rint_battery_step_in_the_plant(vehicle):
     assert i == pytest.approx(p_b / OCV, rel=0.01)                 # ~ 53 A
     assert out.battery_voltage == pytest.approx(OCV - R_INT * i, rel=1e-12)
     assert out.soc == pytest.approx(0.6 - i * DT / Q, rel=1e-12)   # Eq. 9
-    assert out.mode == P.PURE_ELECTRIC
+    assert out.mode == OM.PURE_ELECTRIC
     st = p.state
     assert st.soc == out.soc and st.battery_current == out.battery_current
 
@@ -93,7 +95,7 @@ def test_braking_energy_accounting_to_standstill(vehicle):
     for _ in range(10):
         out = p.step(PlantCommand(0.0, 0.0, tb, False))
     assert out.speed == 0.0 and out.accel == 0.0 and out.mech_brake_energy == e
-    assert out.mech_brake_force == 0.0 and out.mode == P.IDLE
+    assert out.mech_brake_force == 0.0 and out.mode == OM.IDLE
 
 
 def test_speed_never_negative_and_stopping_step_force():
@@ -126,7 +128,7 @@ def test_launch_with_slipping_clutch(vehicle):
     a = (300.0 * ETA * RATIOS[1] * FINAL / R_WHEEL - M * G * F) / (DELTA * M)
     assert out.accel == pytest.approx(a, rel=1e-12)
     assert out.fuel_rate_gps == pytest.approx(FUEL_IDLE + FUEL_PER_NM * 300.0)
-    assert out.engine_starts == 1 and out.mode == P.ENGINE_ONLY
+    assert out.engine_starts == 1 and out.mode == OM.ENGINE_ONLY
     # below the idle-equivalent speed the idling engine cannot drag the bus
     out = p.step(PlantCommand(-100.0, 0.0, 0.0, True))
     assert out.t_engine == 0.0 and out.clip_flags & P.CLIP_ENGINE_MIN
@@ -136,7 +138,7 @@ def test_fuel_idle_and_off(vehicle):
     p = Plant(vehicle)
     out = p.step(PlantCommand(0.0, 0.0, 1000.0, True))
     assert out.fuel_rate_gps == pytest.approx(FUEL_IDLE) and out.fuel_g == pytest.approx(FUEL_IDLE * DT)
-    assert out.speed == 0.0 and out.mode == P.IDLE
+    assert out.speed == 0.0 and out.mode == OM.IDLE
     out = p.step(PlantCommand(0.0, 0.0, 1000.0, False))
     assert out.fuel_rate_gps == 0.0 and out.n_engine == 0.0
 
@@ -207,7 +209,7 @@ def test_driving_charging_clip_does_not_add_friction():
     out = p.step(PlantCommand(500.0, -400.0, 0.0, True))      # net traction: not a braking command
     assert out.clip_flags & P.CLIP_BATTERY_CHARGE
     assert not out.clip_flags & P.REGEN_TO_FRICTION and out.t_friction_brake_wheel == 0.0
-    assert out.mode == P.DRIVING_CHARGING
+    assert out.mode == OM.DRIVING_CHARGING
 
 
 def test_soc_window_raises_unless_allowed():
@@ -240,16 +242,15 @@ def test_shift_schedule_gets_the_throttle(vehicle):
 
 
 @pytest.mark.parametrize('te, tm, on, mode', [
-    (300.0, 200.0, True, P.HYBRID), (300.0, -200.0, True, P.DRIVING_CHARGING),
-    (300.0, 0.0, True, P.ENGINE_ONLY), (0.0, 200.0, False, P.PURE_ELECTRIC),
-    (0.0, -200.0, False, P.REGEN_BRAKING), (0.0, 0.0, False, P.IDLE), (0.0, 0.0, True, P.IDLE),
+    (300.0, 200.0, True, OM.HYBRID), (300.0, -200.0, True, OM.DRIVING_CHARGING),
+    (300.0, 0.0, True, OM.ENGINE_ONLY), (0.0, 200.0, False, OM.PURE_ELECTRIC),
+    (0.0, -200.0, False, OM.REGEN_BRAKING), (0.0, 0.0, False, OM.IDLE), (0.0, 0.0, True, OM.IDLE),
 ])
 def test_modes(vehicle, te, tm, on, mode):
     p = Plant(vehicle)
     p.reset(speed=10.0, gear=4)
     assert p.step(PlantCommand(te, tm, 0.0, on)).mode == mode
-    assert P.MODE_NAMES[mode] in ('IDLE', 'PURE_ELECTRIC', 'ENGINE_ONLY', 'DRIVING_CHARGING', 'HYBRID',
-                                  'REGEN_BRAKING')
+    assert MODE_NAMES[mode] == OM(mode).name.lower()
 
 
 def test_state_before_step(vehicle):

@@ -1,15 +1,17 @@
-"""Controller parameters (config/ecms_controller.yaml, a ROS 2 params file) and their validation."""
-import dataclasses
-import math
-import os
+"""Controller parameters (config/ecms_controller.yaml, a ROS 2 params file), the node's parameter table and their
+validation.
 
-try:  # one exception class for every config mistake in the project (PLAN.md)
-    from hev_powertrain.errors import ConfigError
-except ImportError:  # pragma: no cover - hev_powertrain not installed
-    class ConfigError(ValueError):
-        def __init__(self, file, key, got, expected):
-            self.file, self.key, self.got, self.expected = str(file), str(key), got, str(expected)
-            super().__init__(f"{self.file}: key '{self.key}': got {got!r}, expected {self.expected}")
+One table says what the ecms_controller node accepts: ``node_params()`` = the node's own rows (``NODE_PARAMS``:
+vehicle, time mode, style synchronisation, watchdog) + one row per field of the core's ``EcmsParams``, each with its
+default and check (``hev_powertrain.params``). The node declares exactly these (plus ``hev_node_base``'s base
+rows); ``load_params`` reads the same params file for the offline path and accepts the node-level keys
+(``NODE_KEYS``) without using them.
+"""
+import dataclasses
+
+from hev_node_base.params import base_param_names
+from hev_powertrain import params as P
+from hev_powertrain.errors import ConfigError
 
 from .strategies import STRATEGIES
 
@@ -18,19 +20,37 @@ class EcmsConfigError(ConfigError):
     """A mistake in the controller's params: "<file>: key '<key>': got <value>, expected <what>"."""
 
 
-# Keys of the same params file that the ROS node (not the core) consumes; accepted and ignored here.
-NODE_KEYS = ('use_sim_time', 'vehicle_config', 'warn_throttle_s', 'qos_depth', 'time_mode', 'style_sync',
-             'style_timeout_s', 'period_s', 'input_max_age_s', 'wait_for_nodes')
+TIME_MODES = ('lockstep', 'realtime')
 
+#: the node's own parameters (the core's are EcmsParams' fields)
+NODE_PARAMS = (
+    P.Param('vehicle_config', '', P.string("a path string ('' = config/vehicles/city_bus_18t.yaml)"),
+            "vehicle YAML; '' = config/vehicles/city_bus_18t.yaml"),
+    P.Param('time_mode', 'lockstep', P.choice(TIME_MODES),
+            'lockstep (sim time, deterministic) | realtime (wall clock + watchdog)'),
+    P.Param('style_sync', True, P.boolean(),
+            "lockstep: wait for the style estimate of each finished period before going on"),
+    P.Param('style_timeout_s', 5.0, P.number(0.0, 3600.0, lo_open=True, unit='s'),
+            'wall time a style estimate may be late before the controller degrades to level 0'),
+    P.Param('period_s', 1.0, P.number(0.0, 60.0, lo_open=True, unit='s'),
+            "the recogniser's period T (Eq. 25), where the style may change"),
+    P.Param('input_max_age_s', 0.2, P.number(0.0, 3600.0, lo_open=True, unit='s'),
+            'realtime watchdog: inputs older than this -> safe command'),
+)
 
-#: allowed range of every numeric parameter (EcmsParams.validate)
-_RANGES = {
-    'lambda_style': (0.0, 1.0), 'k_soc': (0.0, 50.0), 'soc_ref': (0.0, 1.0),
-    'ef_min': (1e-3, 100.0), 'ef_max': (1e-3, 100.0), 'q_lhv_j_per_g': (-1e9, 1e5),
-    'min_on_time_s': (0.0, 600.0), 'min_off_time_s': (0.0, 600.0), 'start_penalty_g': (0.0, 100.0),
-    'delta_aggressive': (0.0, 5.0), 'delta_moderate': (0.0, 5.0), 'dt': (1e-4, 1.0),
-    'v_max_mps': (1.0, 200.0), 's0': (-1e9, 100.0), 'regen_min_rpm': (0.0, 10000.0),
-    'soc_window_margin': (0.0, 0.2),
+#: keys of the params file that the ROS node (not the core) consumes; load_params accepts and ignores them
+NODE_KEYS = base_param_names() + tuple(p.name for p in NODE_PARAMS)
+
+#: the check of every EcmsParams field (ranges: what keeps a strategy physical, see the field comments)
+CHECKS = {
+    'strategy': P.choice(STRATEGIES), 's0': P.number(-1e9, 100.0), 'lambda_style': P.number(0.0, 1.0),
+    'k_soc': P.number(0.0, 50.0), 'soc_ref': P.number(0.0, 1.0), 'ef_min': P.number(1e-3, 100.0),
+    'ef_max': P.number(1e-3, 100.0), 'q_lhv_j_per_g': P.number(-1e9, 1e5), 'n_candidates': P.integer(3, 2001),
+    'min_on_time_s': P.number(0.0, 600.0), 'min_off_time_s': P.number(0.0, 600.0),
+    'start_penalty_g': P.number(0.0, 100.0), 'soc_window_margin': P.number(0.0, 0.2),
+    'launch_below_soc_min': P.boolean(), 'delta_aggressive': P.number(0.0, 5.0),
+    'delta_moderate': P.number(0.0, 5.0), 'style_regen': P.choice(('auto', 'on', 'off')),
+    'regen_min_rpm': P.number(0.0, 10000.0), 'dt': P.number(1e-4, 1.0), 'v_max_mps': P.number(1.0, 200.0),
 }
 
 
@@ -81,70 +101,58 @@ class EcmsParams:
         """Validated params from a flat dict; unknown keys (other than ``ignore``) are errors."""
         if not isinstance(d, dict):
             raise EcmsConfigError(source, 'ros__parameters', d, 'a mapping')
-        fields = {f.name: f for f in dataclasses.fields(cls)}
+        names = {f.name for f in dataclasses.fields(cls)}
         kw = {}
         for key in sorted(d):
-            val = d[key]
             if key in ignore:
                 continue
-            if key not in fields:
-                raise EcmsConfigError(source, key, val, 'a known parameter: ' + ', '.join(sorted(fields)))
-            kw[key] = val
+            if key not in names:
+                raise EcmsConfigError(source, key, d[key], 'a known parameter: ' + ', '.join(sorted(names)))
+            kw[key] = _checked(source, key, d[key])
         p = cls(**kw)
         p.validate(source)
         return p
 
     def validate(self, source='<params>'):
-        def err(key, val, what):
-            raise EcmsConfigError(source, key, val, what)
-
+        """Every field by its check (CHECKS), then the rules between fields."""
         for f in dataclasses.fields(self):
-            val = getattr(self, f.name)
-            if f.name == 'strategy':
-                if val not in STRATEGIES:
-                    err(f.name, val, 'one of ' + ', '.join(STRATEGIES))
-                continue
-            if f.name == 'style_regen':
-                if val not in ('auto', 'on', 'off'):
-                    err(f.name, val, "one of auto, on, off")
-                continue
-            if f.name == 'launch_below_soc_min':
-                if not isinstance(val, bool):
-                    err(f.name, val, 'true or false')
-                continue
-            if f.name == 'n_candidates':
-                if not isinstance(val, int) or isinstance(val, bool) or not 3 <= val <= 2001:
-                    err(f.name, val, 'an integer in [3, 2001]')
-                continue
-            if not isinstance(val, (int, float)) or isinstance(val, bool) or not math.isfinite(val):
-                lo_hi = _RANGES.get(f.name)
-                err(f.name, val, 'a finite number' + (f' in [{lo_hi[0]}, {lo_hi[1]}]' if lo_hi else ''))
-        rng = _RANGES
-        for key in sorted(rng):
-            lo, hi = rng[key]
-            val = float(getattr(self, key))
-            if not lo <= val <= hi:
-                err(key, getattr(self, key), f'a number in [{lo}, {hi}]')
+            _checked(source, f.name, getattr(self, f.name))
         if 0 < self.q_lhv_j_per_g < 1e4:
-            err('q_lhv_j_per_g', self.q_lhv_j_per_g, '<= 0 (from the vehicle) or a heating value in [1e4, 1e5] J/g')
+            raise EcmsConfigError(source, 'q_lhv_j_per_g', self.q_lhv_j_per_g,
+                                  '<= 0 (from the vehicle) or a heating value in [1e4, 1e5] J/g')
         if self.ef_min > self.ef_max:
-            err('ef_max', self.ef_max, f'>= ef_min ({self.ef_min})')
+            raise EcmsConfigError(source, 'ef_max', self.ef_max, f'>= ef_min ({self.ef_min})')
         if self.s0 > 0 and not self.ef_min <= self.s0 <= self.ef_max:
-            err('s0', self.s0, f'<= 0 (derive) or within [ef_min, ef_max] = [{self.ef_min}, {self.ef_max}]')
+            raise EcmsConfigError(source, 's0', self.s0, f'<= 0 (derive) or within [ef_min, ef_max] = '
+                                  f'[{self.ef_min}, {self.ef_max}]')
 
 
-def default_params_path():
+def _checked(source, key, value):
     try:
-        from hev_powertrain.paths import config_path
-        return config_path('ecms_controller.yaml')
-    except ImportError:  # pragma: no cover
-        here = os.path.dirname(os.path.abspath(__file__))
-        return os.path.normpath(os.path.join(here, '..', '..', '..', 'config', 'ecms_controller.yaml'))
+        return CHECKS[key](value)
+    except P.BadValue as exc:
+        raise EcmsConfigError(source, key, value, exc.expected) from None
 
 
-def load_params(path=None, ignore=NODE_KEYS):
-    """EcmsParams from a ROS 2 params file (``/**: ros__parameters:`` or ``ecms_controller: ...``)."""
-    path = str(path) if path is not None else str(default_params_path())
+def node_params() -> tuple:
+    """The ecms_controller node's parameter table: NODE_PARAMS, then one row per EcmsParams field (its default,
+    its check)."""
+    core = EcmsParams()
+    return NODE_PARAMS + tuple(P.Param(f.name, getattr(core, f.name), CHECKS[f.name],
+                                       f'EcmsParams.{f.name} (config/ecms_controller.yaml documents it)')
+                               for f in dataclasses.fields(EcmsParams))
+
+
+def default_params_path(config_dir=None):
+    """config/ecms_controller.yaml (``hev_powertrain.paths.config_path``; ``config_dir``: an explicit config root)."""
+    from hev_powertrain.paths import config_path
+    return config_path('ecms_controller.yaml', config_dir)
+
+
+def load_params(path=None, ignore=NODE_KEYS, config_dir=None):
+    """EcmsParams from a ROS 2 params file (``/**: ros__parameters:`` or ``ecms_controller: ...``); default: the
+    config tree's ecms_controller.yaml (``config_dir``: an explicit config root, see hev_powertrain.paths)."""
+    path = str(path) if path is not None else str(default_params_path(config_dir))
     # safe loading only (data, never code): unreadable file / YAML error / refused tag / non-mapping -> EcmsConfigError
     from hev_powertrain.config import load_yaml
     doc = load_yaml(path, EcmsConfigError, "a ROS 2 params file (a mapping '/**: ros__parameters: ...')")

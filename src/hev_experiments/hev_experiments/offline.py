@@ -2,9 +2,10 @@
 
 It performs, step for step, what the three nodes do in a lockstep run — the same core objects (PlantLoop,
 StyleTracker, EcmsController), the same inputs (records passed through the wire's float32 rounding with
-``as_received_*``), the same style synchronisation (a level of the period ending at jT is applied from the first
-step at or after jT) — so its metrics equal the graph's (test/experiments/test_graph_equivalence.py) and sweeps
-can use it instead of the graph.
+``hev_msgs_py.wire.as_received_*``), the same style synchronisation (``hev_ecms_controller.sync.ControllerSync``:
+a level of the period ending at jT is applied from the first step at or after jT) — so its metrics equal the
+graph's (test/experiments/test_hev_run.py, test/integration/test_three_nodes.py) and sweeps can use it instead of
+the graph. It imports no rclpy and no ROS message package (test/test_boundaries.py).
 """
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ import dataclasses
 import time
 from dataclasses import dataclass
 
-from hev_msgs_py.convert import as_received_battery, as_received_pedal
 from hev_msgs_py.data import TorqueCommand
+from hev_msgs_py.wire import as_received_battery, as_received_pedal
 
 
 @dataclass
@@ -76,6 +77,7 @@ def _load_driver(spec: RunSpec):
 
 def run_offline(spec: RunSpec, vehicle=None, model=None, cycle=None, progress=None) -> OfflineResult:
     from hev_ecms_controller.ecms import EcmsController
+    from hev_ecms_controller.sync import ControllerSync
     from hev_plant_sim.cycle import load_cycle
     from hev_plant_sim.loop import PlantLoop
     from hev_powertrain.config import load_vehicle
@@ -92,10 +94,10 @@ def run_offline(spec: RunSpec, vehicle=None, model=None, cycle=None, progress=No
     loop = PlantLoop(vehicle, cycle, _load_driver(spec), dt=spec.dt, soc0=spec.soc0, t_end=spec.t_end)
     tracker = StyleTracker(model, period_s=spec.period_s)
     ctrl = EcmsController(vehicle, spec.ecms_params())
-    period_ns = tracker.T_ns
-    pending: dict[int, object] = {}
+    sync = ControllerSync(ctrl.set_style_level, lockstep=True, period_s=spec.period_s, style_sync=False,
+                          style_timeout_s=0.0, uses_style='style' in ctrl.params.strategy, input_max_age_s=0.0,
+                          rejections=None, log=None)
     estimates, observations, controls = [], [], []
-    last_period = 0
     n = loop.n_steps
     report_every = max(1, n // 20)
     while not loop.done:
@@ -104,16 +106,9 @@ def run_offline(spec: RunSpec, vehicle=None, model=None, cycle=None, progress=No
         stamp = ped.stamp_ns
         observations.append((ped, o.motion, bat, o.powertrain, o.diagnostics))
         for e in tracker.add(stamp, ped.throttle, o.motion.accel, o.motion.speed, ped.brake):
-            pending[e.stamp_ns] = e
+            sync.add_estimate(e)
             estimates.append(e)
-        period = stamp // period_ns
-        if period > last_period:
-            e = pending.pop(period * period_ns, None)
-            if e is not None:
-                ctrl.set_style_level(e.level)
-            for k in [k for k in pending if k < period * period_ns]:
-                del pending[k]
-            last_period = period
+        sync.enter_period(stamp)
         r = ctrl.step(ped.throttle, ped.brake, o.motion.speed, o.powertrain.gear, bat.soc)
         controls.append((r.ef, r.mode))
         loop.apply(TorqueCommand(stamp, r.t_engine, r.t_motor, r.t_friction_brake_wheel, r.engine_on))

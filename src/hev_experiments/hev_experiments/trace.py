@@ -13,7 +13,6 @@ import math
 import numpy as np
 
 from hev_msgs_py import cdr
-from hev_msgs_py import convert as C
 from hev_msgs_py import topics as T
 from hev_msgs_py.data import VehicleMotion
 
@@ -125,7 +124,7 @@ def trace_from_bag(path, period_s: float = 1.0, allow_partial: bool = False) -> 
             elif topic == T.MODE:
                 modes.append(cdr.uint8(raw))
             else:
-                ests.append(C.style_estimate_from_msg(cdr._full(raw, T.spec(topic).type_name)))
+                ests.append(cdr.style_estimate(raw))
     except BagError as exc:
         raise BagTraceError(f'{exc}; to evaluate what was recorded, allow a partial bag (hev-eval --partial)'
                             ) from None

@@ -6,13 +6,19 @@ second. Odometry's serialized form ends with a fixed-size tail (pose: 7 + 36 flo
 those fields sit at fixed offsets from the END of the buffer whatever the frame-id strings are; the stamp is at the
 start. Anything that is not little-endian plain CDR (encapsulation 0x0001) falls back to the full deserializer.
 test/msgs/test_cdr.py checks these readers against rclpy's deserializer.
+
+No rclpy and no message package at import: only the fallback for a message that is not little-endian plain CDR
+(or is malformed) imports them, to let rclpy's deserializer read it or say what is wrong with it.
 """
 from __future__ import annotations
 
 import math
 import struct
 
-from .data import NS_PER_S, VehicleMotion
+from . import topics as T
+from .data import (NS_PER_S, BatterySample, PedalSample, PowertrainSample, StyleEstimate, TorqueCommand,
+                   VehicleMotion)
+from .wire import ContractError, diagnostics_from_values, joints
 
 _STAMP = struct.Struct('<iI')
 _F64 = struct.Struct('<d')
@@ -61,7 +67,6 @@ def _align(off: int, k: int) -> int:
 
 def pedal(raw: bytes):
     """(stamp_ns, throttle, brake, style_truth) of a serialized sensor_msgs/Joy of the contract's layout."""
-    from .data import PedalSample
     try:
         if raw[:2] != _CDR_LE:
             raise ValueError('not little-endian CDR')
@@ -98,6 +103,15 @@ def accel_motion(raw: bytes) -> VehicleMotion:
         return VehicleMotion(m.header.stamp.sec * NS_PER_S + m.header.stamp.nanosec, math.nan, m.accel.linear.x,
                              math.nan)
     return VehicleMotion(stamp_ns(raw), math.nan, _F64.unpack_from(raw, len(raw) - 48)[0], math.nan)
+
+
+def style_estimate(raw: bytes):
+    """convert.style_estimate_from_msg of a serialized geometry_msgs/Vector3Stamped: its tail is 3 float64."""
+    if raw[:2] != _CDR_LE or len(raw) < 16 + 24:
+        from .convert import style_estimate_from_msg
+        return style_estimate_from_msg(_full(raw, 'geometry_msgs/msg/Vector3Stamped'))
+    x, y, z = struct.unpack_from('<3d', raw, len(raw) - 24)
+    return StyleEstimate(stamp_ns(raw), int(round(y)), x, int(round(z)))
 
 
 # --- variable-layout messages: BatteryState, JointState, DiagnosticArray, scalars -------------------------------
@@ -158,7 +172,6 @@ _F32X7 = struct.Struct('<7f')
 
 def battery(raw: bytes):
     """convert.battery_from_msg of a serialized sensor_msgs/BatteryState."""
-    from .data import BatterySample
     try:
         if raw[:2] != _CDR_LE:
             raise ValueError('not little-endian CDR')
@@ -193,90 +206,66 @@ def _joint_state(raw: bytes):
 def powertrain(raw: bytes, nonfinite_gear: float | None = None):
     """convert.powertrain_from_msg of a serialized sensor_msgs/JointState (the powertrain state).
     ``nonfinite_gear``: the gear position to read instead of a NaN/inf one (else ValueError/OverflowError)."""
-    from . import convert as C
-    from .data import PowertrainSample
-    from .topics import POWERTRAIN, POWERTRAIN_JOINTS
     try:
         j = _joint_state(raw)
     except (struct.error, ValueError, UnicodeDecodeError):
         j = _full(raw, 'sensor_msgs/msg/JointState')
-    pos, vel, eff = C._joints(j, POWERTRAIN, POWERTRAIN_JOINTS)
+    pos, vel, eff = joints(T.POWERTRAIN, T.POWERTRAIN_JOINTS, j.name, j.position, j.velocity, j.effort)
     if nonfinite_gear is not None and not math.isfinite(pos[3]):
         pos = (*pos[:3], nonfinite_gear)
     if len(vel) < 3:
-        raise C.ContractError(f'{POWERTRAIN}: JointState.velocity must have 4 entries')
+        raise ContractError(f'{T.POWERTRAIN}: JointState.velocity must have 4 entries')
     return PowertrainSample(stamp_ns(raw), int(round(pos[3])), pos[0] > 0.5, vel[0], eff[0], vel[1], eff[1], vel[2],
                             eff[2])
 
 
 def command(raw: bytes):
     """convert.command_from_msg of a serialized sensor_msgs/JointState (the torque command)."""
-    from . import convert as C
-    from .data import TorqueCommand
-    from .topics import COMMAND_JOINTS, TORQUE_CMD
     try:
         j = _joint_state(raw)
     except (struct.error, ValueError, UnicodeDecodeError):
-        return C.command_from_msg(_full(raw, 'sensor_msgs/msg/JointState'))
-    pos, _vel, eff = C._joints(j, TORQUE_CMD, COMMAND_JOINTS)
+        j = _full(raw, 'sensor_msgs/msg/JointState')
+    pos, _vel, eff = joints(T.TORQUE_CMD, T.COMMAND_JOINTS, j.name, j.position, j.velocity, j.effort)
     return TorqueCommand(stamp_ns(raw), eff[0], eff[1], eff[2], pos[0] > 0.5)
 
 
-class _KV:
-    __slots__ = ('key', 'value')
-
-
-class _Status:
-    __slots__ = ('level', 'name', 'message', 'hardware_id', 'values')
-
-
-class _Array:
-    __slots__ = ('header', 'status')
+def _status0_values(raw: bytes) -> dict:
+    """key -> value of the first DiagnosticStatus of a serialized DiagnosticArray (every status is parsed, so a
+    malformed later one is noticed)."""
+    s = _Stream(raw, _after_header(raw))
+    n = s.u32()
+    if n > 1024:
+        raise ValueError(f'{n} statuses')
+    first = None
+    for _ in range(n):
+        s.off += 1                                  # level (a byte)
+        s.string(), s.string(), s.string()          # name, message, hardware_id
+        m = s.u32()
+        if m > 4096:
+            raise ValueError(f'{m} key/values')
+        values = {}
+        for _ in range(m):
+            k = s.string()
+            values[k] = s.string()
+        if first is None:
+            first = values
+    if first is None:
+        raise ContractError(f'{T.PLANT_DIAGNOSTICS}: DiagnosticArray has no status')
+    return first
 
 
 def diagnostics(raw: bytes):
     """convert.diagnostics_from_msg of a serialized diagnostic_msgs/DiagnosticArray."""
-    from . import convert as C
     try:
         if raw[:2] != _CDR_LE:
             raise ValueError('not little-endian CDR')
-        s = _Stream(raw, _after_header(raw))
-        n = s.u32()
-        if n > 1024:
-            raise ValueError(f'{n} statuses')
-        arr = _Array()
-        arr.status = []
-        for _ in range(n):
-            st = _Status()
-            st.level = raw[s.off]
-            s.off += 1
-            st.name, st.message, st.hardware_id = s.string(), s.string(), s.string()
-            m = s.u32()
-            if m > 4096:
-                raise ValueError(f'{m} key/values')
-            st.values = []
-            for _ in range(m):
-                kv = _KV()
-                kv.key, kv.value = s.string(), s.string()
-                st.values.append(kv)
-            arr.status.append(st)
+        values = _status0_values(raw)
+    except ContractError:
+        raise
     except (struct.error, ValueError, UnicodeDecodeError, IndexError):
-        return C.diagnostics_from_msg(_full(raw, 'diagnostic_msgs/msg/DiagnosticArray'))
-    arr.header = _StampOnly(stamp_ns(raw))
-    return C.diagnostics_from_msg(arr)
-
-
-class _StampOnly:
-    """A header whose stamp convert.stamp_ns can read."""
-    __slots__ = ('stamp',)
-
-    class _T:
-        __slots__ = ('sec', 'nanosec')
-
-    def __init__(self, ns: int):
-        t = self._T()
-        t.sec, t.nanosec = divmod(ns, NS_PER_S)
-        self.stamp = t
+        from .convert import diagnostics_from_msg
+        return diagnostics_from_msg(_full(raw, 'diagnostic_msgs/msg/DiagnosticArray'))
+    return diagnostics_from_values(stamp_ns(raw), values)
 
 
 def float64(raw: bytes) -> float:

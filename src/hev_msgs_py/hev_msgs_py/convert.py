@@ -5,12 +5,14 @@ node's hot path reuses one preallocated message per topic; ``from_msg(topic, msg
 ``*_from_msg``) reads a message back into a record. Round trips are exact: floats are float64 on the wire
 except Joy.axes and BatteryState's float32 fields (documented per field below) — pedal positions are float32 in
 sensor_msgs/Joy, so a pedal sample is exact after one float32 rounding, which the plant applies before it uses
-the pedal (see ``quantize_pedal``).
+the pedal (see ``hev_msgs_py.wire.quantize_pedal``).
+
+This module imports the message packages (it builds message objects). What pure-Python code needs of the wire
+(float32 rounding, the stamp split, the layout checks) is in ``hev_msgs_py.wire``, which is re-exported here.
 """
 from __future__ import annotations
 
 import math
-import struct
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -20,42 +22,22 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import BatteryState, JointState, Joy
 from std_msgs.msg import Float64, Int8, UInt8
 
-import numpy as _np
-
 from . import topics as T
 from .data import (NS_PER_S, BatterySample, PedalSample, PlantDiagnostics, PowertrainSample, StyleEstimate,
                    TorqueCommand, VehicleMotion)
-
-
-class ContractError(ValueError):
-    """A message does not follow the contract's layout (wrong joint names, missing axes, ...)."""
+from .wire import (ContractError, as_received_battery, as_received_pedal, diagnostics_from_values, joints,  # noqa: F401
+                   quantize_pedal, split_stamp)
 
 
 # --- time ---------------------------------------------------------------------------------------------------
 def time_msg(stamp_ns: int, msg: Time | None = None) -> Time:
     msg = msg if msg is not None else Time()
-    msg.sec, msg.nanosec = divmod(int(stamp_ns), NS_PER_S)
+    msg.sec, msg.nanosec = split_stamp(stamp_ns)
     return msg
 
 
 def stamp_ns(t: Time) -> int:
     return t.sec * NS_PER_S + t.nanosec
-
-
-_F32 = struct.Struct('<f')
-
-
-def _f32(x: float) -> float:
-    """x rounded to float32 (round to nearest even, as numpy and the CDR serializer do); NaN/inf pass through."""
-    try:
-        return _F32.unpack(_F32.pack(x))[0]
-    except OverflowError:           # |x| beyond float32's range becomes +-inf, as a float32 cast would
-        return float(_np.float32(x))
-
-
-def quantize_pedal(x: float) -> float:
-    """The value a pedal position has after travelling as float32 in sensor_msgs/Joy."""
-    return _f32(x)
 
 
 def clock_msg(stamp_ns_: int, msg: Clock | None = None) -> Clock:
@@ -135,12 +117,7 @@ def fill_powertrain(msg: JointState, r: PowertrainSample) -> JointState:
 
 
 def _joints(msg: JointState, topic: str, names: tuple[str, ...]):
-    if tuple(msg.name[:len(names)]) != names:
-        raise ContractError(f'{topic}: JointState.name must start with {list(names)}, got {list(msg.name)}')
-    n = len(names)
-    if len(msg.position) < n or len(msg.effort) < n:
-        raise ContractError(f'{topic}: JointState position/effort must have {n} entries')
-    return msg.position, msg.velocity, msg.effort
+    return joints(topic, names, msg.name, msg.position, msg.velocity, msg.effort)
 
 
 def powertrain_from_msg(msg: JointState) -> PowertrainSample:
@@ -179,8 +156,7 @@ def style_estimate_from_msg(msg: Vector3Stamped) -> StyleEstimate:
 
 
 # --- plant diagnostics: diagnostic_msgs/DiagnosticArray -----------------------------------------------------
-_DIAG_KEYS = ('fuel_rate_gps', 'fuel_g', 'battery_power_w', 'mech_brake_force_n', 'mech_brake_energy_j', 'mode',
-              'clipped')
+_DIAG_KEYS = T.DIAGNOSTICS_KEYS
 
 
 def fill_diagnostics(msg: DiagnosticArray, r: PlantDiagnostics) -> DiagnosticArray:
@@ -189,7 +165,7 @@ def fill_diagnostics(msg: DiagnosticArray, r: PlantDiagnostics) -> DiagnosticArr
         msg.status = [DiagnosticStatus(level=DiagnosticStatus.OK, name='plant_sim', hardware_id='hev_plant_sim')]
     st = msg.status[0]
     # repr() of a float is its shortest exact decimal form, so float(value) round-trips bit for bit.
-    vals = [repr(float(getattr(r, k))) if k not in ('mode', 'clipped') else str(int(getattr(r, k)))
+    vals = [repr(float(getattr(r, k))) if k not in T.DIAGNOSTICS_INT_KEYS else str(int(getattr(r, k)))
             for k in _DIAG_KEYS]
     st.values = ([KeyValue(key=k, value=v) for k, v in zip(_DIAG_KEYS, vals)] +
                  [KeyValue(key=k, value=repr(float(v))) for k, v in sorted(r.extra.items())])
@@ -201,14 +177,7 @@ def fill_diagnostics(msg: DiagnosticArray, r: PlantDiagnostics) -> DiagnosticArr
 def diagnostics_from_msg(msg: DiagnosticArray) -> PlantDiagnostics:
     if not msg.status:
         raise ContractError(f'{T.PLANT_DIAGNOSTICS}: DiagnosticArray has no status')
-    kv = {p.key: p.value for p in msg.status[0].values}
-    missing = [k for k in _DIAG_KEYS if k not in kv]
-    if missing:
-        raise ContractError(f'{T.PLANT_DIAGNOSTICS}: missing keys {missing}')
-    extra = {k: float(v) for k, v in kv.items() if k not in _DIAG_KEYS}
-    return PlantDiagnostics(stamp_ns(msg.header.stamp), float(kv['fuel_rate_gps']), float(kv['fuel_g']),
-                            float(kv['battery_power_w']), float(kv['mech_brake_force_n']),
-                            float(kv['mech_brake_energy_j']), int(kv['mode']), int(kv['clipped']), extra)
+    return diagnostics_from_values(stamp_ns(msg.header.stamp), {p.key: p.value for p in msg.status[0].values})
 
 
 # --- generic entry points -----------------------------------------------------------------------------------
@@ -237,6 +206,23 @@ def scalar_msg(topic: str, value):
     return cls(data=float(value) if cls is Float64 else int(value))
 
 
+def fill_scalar(msg, value):
+    """std_msgs Float64 / UInt8 / Int8: ``data`` = value (a float for Float64, an int otherwise)."""
+    msg.data = float(value) if isinstance(msg, Float64) else int(value)
+    return msg
+
+
+#: topic -> fill(msg, record) for every topic of the contract (/clock's record is the stamp in ns, the scalar
+#: topics' a number); what a node publishes when it publishes message objects
+FILL = {
+    T.CLOCK: lambda msg, stamp: clock_msg(stamp, msg),
+    T.PEDAL: fill_pedal, T.ODOM: fill_odom, T.ACCEL: fill_accel, T.BATTERY: fill_battery,
+    T.POWERTRAIN: fill_powertrain, T.PLANT_DIAGNOSTICS: fill_diagnostics, T.TORQUE_CMD: fill_command,
+    T.EQUIVALENCE_FACTOR: fill_scalar, T.MODE: fill_scalar, T.STYLE_LEVEL: fill_scalar,
+    T.STYLE_ESTIMATE: fill_style_estimate,
+}
+
+
 _READERS = {
     T.PEDAL: pedal_from_msg, T.BATTERY: battery_from_msg, T.POWERTRAIN: powertrain_from_msg,
     T.TORQUE_CMD: command_from_msg, T.STYLE_ESTIMATE: style_estimate_from_msg,
@@ -254,14 +240,3 @@ def from_msg(topic: str, msg):
     except KeyError:
         raise KeyError(f'topic {topic!r} is not in the hev_msgs_py contract') from None
     return reader(msg)
-
-
-# --- what a subscriber receives, without building messages ------------------------------------------------
-# Joy.axes and BatteryState's numeric fields are float32 on the wire. A pure-Python path that must give the same
-# numbers as the graph (the offline runner) passes its records through these, so both see identical inputs.
-def as_received_pedal(r: PedalSample) -> PedalSample:
-    return PedalSample(r.stamp_ns, _f32(r.throttle), _f32(r.brake), int(r.style_truth))
-
-
-def as_received_battery(r: BatterySample) -> BatterySample:
-    return BatterySample(r.stamp_ns, _f32(r.soc), _f32(r.voltage), -_f32(-r.current), _f32(r.capacity_ah))

@@ -26,7 +26,9 @@ def ns_to_seconds(t_ns: int) -> float:
 class OperatingMode(IntEnum):
     """Powertrain operating modes (paper Sec. II: five modes, plus idle/standstill which it does not count).
 
-    The integer values are the wire values of the ``UInt8`` mode topic and of the plant's diagnostics.
+    The integer values are the wire values of the ``UInt8`` mode topic and of the plant's diagnostics; the plant
+    (from the torques it applied) and the controller (from the split it chose) both classify with
+    :func:`classify_mode`.
     """
 
     IDLE = 0
@@ -35,6 +37,34 @@ class OperatingMode(IntEnum):
     DRIVING_CHARGING = 3
     HYBRID = 4
     REGEN_BRAKING = 5
+
+
+#: mode value -> lower-case name (tables, logs, figures)
+MODE_NAMES = {int(m): m.name.lower() for m in OperatingMode}
+
+_IDLE, _PURE_ELECTRIC, _ENGINE_ONLY, _DRIVING_CHARGING, _HYBRID, _REGEN_BRAKING = (int(m) for m in OperatingMode)
+
+
+def classify_mode(t_engine: float, t_motor: float, engine_on: bool, eps: float) -> int:
+    """The operating mode (an ``OperatingMode`` value, as a plain int) of engine and motor torques at the gearbox
+    input [N·m]; a torque of magnitude <= ``eps`` counts as zero (each caller says why its threshold).
+
+    Engine delivering torque (on, T_e > eps): motor > eps -> HYBRID, motor < -eps -> DRIVING_CHARGING, else
+    ENGINE_ONLY. Engine delivering none (off, or on and idling at T_e = 0): motor > eps -> PURE_ELECTRIC,
+    motor < -eps -> REGEN_BRAKING (the energy comes from the wheels), else IDLE (standstill, coasting or friction
+    braking only).
+    """
+    if engine_on and t_engine > eps:
+        if t_motor > eps:
+            return _HYBRID
+        if t_motor < -eps:
+            return _DRIVING_CHARGING
+        return _ENGINE_ONLY
+    if t_motor > eps:
+        return _PURE_ELECTRIC
+    if t_motor < -eps:
+        return _REGEN_BRAKING
+    return _IDLE
 
 
 class StyleTruth(IntEnum):

@@ -33,6 +33,12 @@ JOINT_GEARBOX = 'gearbox'
 POWERTRAIN_JOINTS = (JOINT_ENGINE, JOINT_MOTOR, JOINT_FRICTION_BRAKE, JOINT_GEARBOX)
 COMMAND_JOINTS = (JOINT_ENGINE, JOINT_MOTOR, JOINT_FRICTION_BRAKE)
 
+# DiagnosticArray layout of the plant's diagnostics: status[0].values holds these keys first, in this order (repr of
+# the float, its shortest exact decimal form; the integer keys as integers), then extra float values sorted by key.
+DIAGNOSTICS_KEYS = ('fuel_rate_gps', 'fuel_g', 'battery_power_w', 'mech_brake_force_n', 'mech_brake_energy_j', 'mode',
+                    'clipped')
+DIAGNOSTICS_INT_KEYS = ('mode', 'clipped')
+
 # Joy layout of the pedal topic.
 PEDAL_AXIS_THROTTLE = 0
 PEDAL_AXIS_BRAKE = 1

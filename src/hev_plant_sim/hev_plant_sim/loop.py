@@ -17,9 +17,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from hev_msgs_py.convert import quantize_pedal
 from hev_msgs_py.data import (BatterySample, PedalSample, PlantDiagnostics, PowertrainSample, TorqueCommand,
                               VehicleMotion)
+from hev_msgs_py.wire import quantize_pedal
 
 from .plant import Plant, PlantCommand
 
@@ -133,6 +133,14 @@ class PlantLoop:
         self._obs = None
         self.k += 1
         return out
+
+    def safe_command(self) -> TorqueCommand:
+        """The command for the current step when no (fresh) controller command is there: no engine or motor
+        torque, engine off, the friction brakes as the driver's pedal demands (the shared pedal map)."""
+        obs = self.observe()
+        _, brake = self.vehicle.pedal.demand(obs.pedal.throttle, obs.pedal.brake, obs.motion.speed,
+                                             obs.powertrain.gear)
+        return TorqueCommand(obs.pedal.stamp_ns, 0.0, 0.0, brake, False)
 
     def summary(self) -> dict:
         st = self.plant.state

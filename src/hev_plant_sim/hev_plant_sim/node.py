@@ -23,91 +23,36 @@ from __future__ import annotations
 import time
 
 from hev_msgs_py import cdr
-from hev_msgs_py import convert as C
 from hev_msgs_py import topics as T
 from hev_msgs_py.data import TorqueCommand
-from hev_msgs_py.node_utils import HevNode, run_node
+from hev_node_base.node import HevNode, run_node
 
 from .loop import PlantLoop
+from .params import PARAMS, check_soc0, make_driver
 
-PARAMS = {
-    'vehicle_config': ('', "vehicle YAML; '' = config/vehicles/city_bus_18t.yaml"),
-    'cycle': ('ccbc', 'cycle name under config/cycles/ or a CSV path'),
-    'driver': ('moderate-3', "driver name from config/drivers.yaml, or 'bag' (pedal trace from driver_bag)"),
-    'driver_bag': ('', "driver:=bag: the bag whose pedal topic drives the plant (same dt; t_end capped to it)"),
-    'drivers_config': ('', "drivers YAML; '' = config/drivers.yaml"),
-    'seed': (-1, "-1 = the driver's own seed from the drivers file"),
-    'dt': (0.02, 'plant step [s] (50 Hz, as the paper samples its drivers)'),
-    'soc0': (0.6, 'initial SoC (paper: SoC_ref = 0.6)'),
-    'time_mode': ('lockstep', 'lockstep | realtime'),
-    't_end': (-1.0, 'stop after this sim time [s]; < 0 = the whole cycle'),
-    'command_timeout_s': (15.0, 'lockstep: wall time without a command before the run fails'),
-    'start_timeout_s': (60.0, 'lockstep: wall time to wait for wait_for_nodes to match'),
-    'watchdog_s': (0.1, 'realtime: commands older than this -> safe command'),
-    'progress_every_s': (60.0, 'sim seconds between progress log lines'),
-    'publish_clock': (True, 'publish /clock (sim time) every step'),
-}
-
-
-def _make_driver(name: str, drivers_config: str, seed: int, bag: str):
-    if name == 'bag':
-        from .bag_driver import BagDriver
-        if not bag:
-            raise ValueError("plant_sim parameter 'driver_bag': driver:=bag needs a bag path")
-        return BagDriver.from_bag(bag, drivers_config=drivers_config or None)
-    from .drivers import load_driver
-    drv = load_driver(name, drivers_config or None)
-    if seed >= 0:
-        drv.seed = int(seed)
-    return drv
+#: published every step, the controller's inputs first (it is on the critical path of lockstep), then the rest
+_STATE_TOPICS = (T.PEDAL, T.ODOM, T.BATTERY, T.POWERTRAIN, T.ACCEL, T.PLANT_DIAGNOSTICS)
 
 
 class PlantSimNode(HevNode):
     def __init__(self, **kwargs):
-        super().__init__('plant_sim', **kwargs)
-        from rcl_interfaces.msg import ParameterDescriptor
-        for name, (default, desc) in PARAMS.items():
-            # dynamic typing: every value is checked below (an int for a float, -p t_end:=100, is accepted; a bad
-            # value gives "plant_sim parameters: key ..., got ..., expected ..." instead of a type error)
-            self.declare_parameter(name, default, ParameterDescriptor(description=desc, dynamic_typing=True))
-        g = lambda n: self.get_parameter(n).value  # noqa: E731
-        from hev_powertrain import params as P
+        super().__init__('plant_sim', PARAMS, **kwargs)
         from hev_powertrain.config import load_vehicle
+
         from .cycle import load_cycle
-        N = 'plant_sim'
-        for k in ('vehicle_config', 'driver_bag', 'drivers_config'):
-            P.string(N, k, g(k), "a path string ('' = the default)")
-        cycle = P.string(N, 'cycle', g('cycle'), 'a shipped cycle name or a CSV path')
-        drv_name = P.string(N, 'driver', g('driver'), "a driver name of the drivers file, or 'bag'")
-        seed = P.integer(N, 'seed', g('seed'), -1, 2 ** 63 - 1, "an integer >= 0, or -1 for the driver's own seed")
-        dt = P.number(N, 'dt', g('dt'), 1e-4, 1.0, unit='s')
-        t_end = P.number(N, 't_end', g('t_end'), what='a finite number of seconds > 0, or < 0 for the whole cycle')
-        if t_end == 0:
-            raise P.NodeParamError(N, 't_end', g('t_end'), 'a finite number of seconds > 0, or < 0 for the whole cycle')
-        self.time_mode = P.choice(N, 'time_mode', g('time_mode'), ('lockstep', 'realtime'))
-        self.command_timeout = P.number(N, 'command_timeout_s', g('command_timeout_s'), 0.0, 86400.0, lo_open=True,
-                                        unit='s')
-        self.start_timeout = P.number(N, 'start_timeout_s', g('start_timeout_s'), 0.0, 86400.0, lo_open=True,
-                                      unit='s')
-        self.watchdog = P.number(N, 'watchdog_s', g('watchdog_s'), 0.0, 3600.0, lo_open=True, unit='s')
-        self.progress_every_ns = int(P.number(N, 'progress_every_s', g('progress_every_s'), 0.0, 1e6, lo_open=True,
-                                              unit='s') * 1e9)
-        self.publish_clock = P.boolean(N, 'publish_clock', g('publish_clock'))
-        self.vehicle = load_vehicle(g('vehicle_config') or None)
-        bat = self.vehicle.battery
-        soc0 = P.number(N, 'soc0', g('soc0'), bat.soc_min, bat.soc_max,
-                        what=f'a number in the battery operating window [{bat.soc_min:g}, {bat.soc_max:g}] of '
-                             f'{self.vehicle.source}')
-        self.cycle = load_cycle(cycle)
-        driver = _make_driver(drv_name, g('drivers_config'), seed, g('driver_bag'))
-        self.loop = PlantLoop(self.vehicle, self.cycle, driver, dt=dt, soc0=soc0, t_end=t_end)
+        s = self.settings
+        self.time_mode = s.time_mode
+        self.vehicle = load_vehicle(s.vehicle_config or None)
+        self.cycle = load_cycle(s.cycle)
+        driver = make_driver(s.driver, s.drivers_config, s.seed, s.driver_bag)
+        self.loop = PlantLoop(self.vehicle, self.cycle, driver, dt=s.dt, soc0=check_soc0(s.soc0, self.vehicle),
+                              t_end=s.t_end)
+        self.progress_every_ns = int(s.progress_every_s * 1e9)
         self._next_progress_ns = self.progress_every_ns
 
-        self.pubs = {t: self.contract_publisher(t) for t in (T.PEDAL, T.ODOM, T.BATTERY, T.POWERTRAIN, T.ACCEL,
-                                                             T.PLANT_DIAGNOSTICS)}
-        self.pub_clock = self.contract_publisher(T.CLOCK) if self.publish_clock else None
-        self.msgs = {t: T.spec(t).msg_class()() for t in (*self.pubs, T.CLOCK)}
-        # taken serialized and read with hev_msgs_py.cdr: 3 us instead of rclpy's ~20 us, on the lockstep's critical path
+        self.send = {t: self.contract_output(t) for t in _STATE_TOPICS}
+        self.send_clock = self.contract_output(T.CLOCK) if s.publish_clock else None
+        # taken serialized, read with hev_msgs_py.cdr: 3 us instead of rclpy's ~20 us, on the lockstep's critical path
         self.cmd_sub = self.contract_subscription(T.TORQUE_CMD, self._on_command, raw=True)
         self._started = False
         self._t_start_wait = time.monotonic()
@@ -120,7 +65,7 @@ class PlantSimNode(HevNode):
             self.create_timer(0.02, self._lockstep_timer)
         else:
             self.create_timer(self.loop.dt, self._realtime_tick)
-        drv = g('driver') if g('driver') != 'bag' else f"bag {g('driver_bag')}"
+        drv = s.driver if s.driver != 'bag' else f'bag {s.driver_bag}'
         self.get_logger().info(f'{self.cycle.name}: {self.loop.n_steps} steps of {self.loop.dt} s, driver '
                                f'{drv}, {self.time_mode}')
         if self.loop.t_end_capped:
@@ -130,42 +75,20 @@ class PlantSimNode(HevNode):
     # ------------------------------------------------------------------ publishing
     def _publish_observation(self):
         obs = self.loop.observe()
-        m, p = self.msgs, self.pubs
-        w = self._publish_writers()
-        # the controller's inputs first (it is on the critical path of lockstep), then the rest
-        if w is not None:       # CDR bytes (hev_msgs_py.cdr_write): 35-45 % less CPU than messages (bench_publish)
-            p[T.PEDAL].publish(w[T.PEDAL].write(obs.pedal))
-            p[T.ODOM].publish(w[T.ODOM].write(obs.motion))
-            p[T.BATTERY].publish(w[T.BATTERY].write(obs.battery))
-            p[T.POWERTRAIN].publish(w[T.POWERTRAIN].write(obs.powertrain))
-            p[T.ACCEL].publish(w[T.ACCEL].write(obs.motion))
-            p[T.PLANT_DIAGNOSTICS].publish(w[T.PLANT_DIAGNOSTICS].write(obs.diagnostics))
-            if self.pub_clock is not None:
-                self.pub_clock.publish(w[T.CLOCK].write(obs.pedal.stamp_ns))
-        else:
-            p[T.PEDAL].publish(C.fill_pedal(m[T.PEDAL], obs.pedal))
-            p[T.ODOM].publish(C.fill_odom(m[T.ODOM], obs.motion))
-            p[T.BATTERY].publish(C.fill_battery(m[T.BATTERY], obs.battery))
-            p[T.POWERTRAIN].publish(C.fill_powertrain(m[T.POWERTRAIN], obs.powertrain))
-            p[T.ACCEL].publish(C.fill_accel(m[T.ACCEL], obs.motion))
-            p[T.PLANT_DIAGNOSTICS].publish(C.fill_diagnostics(m[T.PLANT_DIAGNOSTICS], obs.diagnostics))
-            if self.pub_clock is not None:
-                self.pub_clock.publish(C.clock_msg(obs.pedal.stamp_ns, m[T.CLOCK]))
+        send = self.send
+        send[T.PEDAL](obs.pedal)
+        send[T.ODOM](obs.motion)
+        send[T.BATTERY](obs.battery)
+        send[T.POWERTRAIN](obs.powertrain)
+        send[T.ACCEL](obs.motion)
+        send[T.PLANT_DIAGNOSTICS](obs.diagnostics)
+        if self.send_clock is not None:
+            self.send_clock(obs.pedal.stamp_ns)
         self._t_last_publish = time.monotonic()
         stamp = obs.pedal.stamp_ns
         if stamp >= self._next_progress_ns or self.loop.done:
             self._log_progress(stamp)
             self._next_progress_ns += self.progress_every_ns
-
-    def _publish_writers(self):
-        """The CDR writers of the published topics (same bytes as the filled messages, test/msgs/test_cdr_write.py),
-        made on first use; None = publish message objects (environment HEV_CDR_PUBLISH=0)."""
-        try:
-            return self._cdr_writers
-        except AttributeError:
-            from hev_msgs_py import cdr_write
-            self._cdr_writers = cdr_write.plant_writers() if cdr_write.enabled() else None
-            return self._cdr_writers
 
     def _log_progress(self, stamp):
         wall = time.monotonic() - (self._t_wall0 or time.monotonic())
@@ -188,6 +111,7 @@ class PlantSimNode(HevNode):
         if self.exit_code is not None:
             return
         now = time.monotonic()
+        wait = self.settings.start_timeout_s if not self._started else self.settings.command_timeout_s
         if not self._started:
             missing = self.unmatched_outputs()
             if self.cmd_sub.get_publisher_count() < 1:
@@ -196,16 +120,16 @@ class PlantSimNode(HevNode):
                 self._started = True
                 self._t_wall0 = now
                 self._publish_observation()
-            elif now - self._t_start_wait > self.start_timeout:
-                self.finish(1, f'start timeout: after {self.start_timeout:.0f} s still waiting for {missing}')
+            elif now - self._t_start_wait > wait:
+                self.finish(1, f'start timeout: after {wait:.0f} s still waiting for {missing}')
             return
         if self.cmd_sub.get_publisher_count() < 1:
             # the controller exited or its process died and DDS has noticed: no command will ever come
             self.finish(1, f'the controller is gone (no publisher of {T.TORQUE_CMD}) while step {self.loop.k} '
                            f'(t={self.loop.stamp_ns / 1e9:.2f} s) waits for its torque command')
-        elif self._t_last_publish is not None and now - self._t_last_publish > self.command_timeout:
+        elif self._t_last_publish is not None and now - self._t_last_publish > wait:
             self.finish(1, f'no torque command for step {self.loop.k} (t={self.loop.stamp_ns / 1e9:.2f} s) within '
-                           f'{self.command_timeout:g} s (command_timeout_s): is the controller alive?')
+                           f'{wait:g} s (command_timeout_s): is the controller alive?')
 
     def _on_command(self, msg):
         try:
@@ -218,20 +142,19 @@ class PlantSimNode(HevNode):
             return
         if not self._started or self.exit_code is not None or cmd.stamp_ns != self.loop.stamp_ns:
             return                          # a stale or duplicate answer: lockstep takes only the pending step
-        if not self._step(cmd):
+        self._advance(cmd)
+
+    def _advance(self, cmd):
+        """Apply the command to the pending step, then publish the next state (or finish at the end)."""
+        try:
+            self.loop.apply(cmd)
+        except Exception as exc:  # a physical limit the command broke (e.g. SoC out of its window)
+            self.finish(1, f'plant step {self.loop.k} failed: {type(exc).__name__}: {exc}')
             return
         if self.loop.done:
             self._finish_run()
         else:
             self._publish_observation()
-
-    def _step(self, cmd) -> bool:
-        try:
-            self.loop.apply(cmd)
-            return True
-        except Exception as exc:  # a physical limit the command broke (e.g. SoC out of its window)
-            self.finish(1, f'plant step {self.loop.k} failed: {type(exc).__name__}: {exc}')
-            return False
 
     # ------------------------------------------------------------------ realtime
     def _realtime_tick(self):
@@ -241,30 +164,20 @@ class PlantSimNode(HevNode):
             self._t_wall0 = time.monotonic()
             self._publish_observation()
             return
-        obs = self.loop.observe()
-        now = time.monotonic()
-        fresh = self._latest_cmd is not None and now - self._latest_cmd_wall <= self.watchdog
-        if fresh:
-            c = self._latest_cmd
-            cmd = TorqueCommand(obs.pedal.stamp_ns, c.engine_torque, c.motor_torque, c.friction_brake_torque,
+        c, max_age = self._latest_cmd, self.settings.watchdog_s
+        if c is not None and time.monotonic() - self._latest_cmd_wall <= max_age:
+            cmd = TorqueCommand(self.loop.stamp_ns, c.engine_torque, c.motor_torque, c.friction_brake_torque,
                                 c.engine_on)
             if self._safe:
                 self.get_logger().info('torque commands are back')
             self._safe = False
         else:
-            _, brake = self.vehicle.pedal.demand(obs.pedal.throttle, obs.pedal.brake, obs.motion.speed,
-                                                 obs.powertrain.gear)
-            cmd = TorqueCommand(obs.pedal.stamp_ns, 0.0, 0.0, brake, False)
-            if not self._safe and self._latest_cmd is not None:
-                self.get_logger().warning(f'no torque command for {self.watchdog:.2f} s: safe command (no engine '
-                                          'or motor torque, friction brake as demanded)')
+            cmd = self.loop.safe_command()
+            if not self._safe and c is not None:
+                self.get_logger().warning(f'no torque command for {max_age:.2f} s: safe command (no engine or motor '
+                                          'torque, friction brake as demanded)')
             self._safe = True
-        if not self._step(cmd):
-            return
-        if self.loop.done:
-            self._finish_run()
-        else:
-            self._publish_observation()
+        self._advance(cmd)
 
 
 def main(args=None):

@@ -41,7 +41,8 @@ Every clip is done the way an ECU would do it (saturate to the physical limit, N
 REPORTED in ``PlantOutput.clip_flags`` (bit mask, :data:`CLIP_NAMES`) and counted in
 ``Plant.clip_counts``; nothing is clipped silently.
 
-Operating modes (:data:`MODE_NAMES`; from the torques actually applied, threshold 1e-6 N·m):
+Operating modes (``hev_msgs_py.data.OperatingMode``, the contract's classifier ``classify_mode`` -- the one the
+controller uses too -- on the torques actually applied, threshold 1e-6 N·m: an unused torque is exactly 0 here):
 HYBRID (T_e > 0, T_m > 0), DRIVING_CHARGING (T_e > 0, T_m < 0), ENGINE_ONLY (T_e > 0, T_m = 0),
 PURE_ELECTRIC (T_e <= 0, T_m > 0), REGEN_BRAKING (T_e <= 0, T_m < 0), else IDLE (standstill, coasting
 or friction braking only -- the paper counts five modes plus idle).
@@ -52,19 +53,15 @@ from __future__ import annotations
 
 import math
 
+from hev_msgs_py.data import classify_mode
 from hev_powertrain.errors import BatteryLimitError
 
 __all__ = ['Plant', 'PlantCommand', 'PlantOutput', 'PlantState', 'BatteryLimitError',
-           'IDLE', 'PURE_ELECTRIC', 'ENGINE_ONLY', 'DRIVING_CHARGING', 'HYBRID', 'REGEN_BRAKING',
-           'MODE_NAMES', 'CLIP_NAMES', 'describe_clip_flags',
+           'CLIP_NAMES', 'describe_clip_flags',
            'CLIP_NAN', 'CLIP_ENGINE_OFF_TORQUE', 'CLIP_ENGINE_MAX', 'CLIP_ENGINE_MIN',
            'CLIP_ENGINE_OVERSPEED', 'CLIP_MOTOR_MOTORING', 'CLIP_MOTOR_GENERATING',
            'CLIP_BATTERY_DISCHARGE', 'CLIP_BATTERY_CHARGE', 'CLIP_BRAKE_NEGATIVE',
            'REGEN_TO_FRICTION', 'MOTOR_OVERLOAD', 'SOC_OUTSIDE_WINDOW', 'CLIP_THROTTLE']
-
-# operating modes (values are part of the topic contract: IDLE=0 ... REGEN_BRAKING=5)
-IDLE, PURE_ELECTRIC, ENGINE_ONLY, DRIVING_CHARGING, HYBRID, REGEN_BRAKING = range(6)
-MODE_NAMES = ('IDLE', 'PURE_ELECTRIC', 'ENGINE_ONLY', 'DRIVING_CHARGING', 'HYBRID', 'REGEN_BRAKING')
 
 # clip / event flags (bit mask)
 CLIP_NAN = 1 << 0                 # a NaN/inf command field was replaced by 0 (engine_on: by False)
@@ -185,7 +182,7 @@ class PlantOutput:
         self.soc = soc
         self.mech_brake_force = mech_brake_force     # N, friction force that acted on the moving bus
         self.mech_brake_energy = mech_brake_energy   # J, cumulative friction-brake energy
-        self.mode = mode                             # IDLE..REGEN_BRAKING
+        self.mode = mode                             # an OperatingMode value
         self.clip_flags = clip_flags                 # bit mask, see CLIP_NAMES
         self.engine_starts = engine_starts           # cumulative off -> on transitions
 
@@ -490,14 +487,7 @@ class Plant:
         else:
             en['battery_in_j'] -= p_b * dt
         # --- mode from the torques actually applied
-        if te > _EPS_T:
-            mode = HYBRID if tm > _EPS_T else (DRIVING_CHARGING if tm < -_EPS_T else ENGINE_ONLY)
-        elif tm > _EPS_T:
-            mode = PURE_ELECTRIC
-        elif tm < -_EPS_T:
-            mode = REGEN_BRAKING
-        else:
-            mode = IDLE
+        mode = classify_mode(te, tm, on, _EPS_T)     # te is 0 when the engine is off (clipped above)
         # --- shift schedule for the next step (Fig. 5), with the driver's throttle
         gear_next = self._next_gear(gear, v_next * 3.6, throttle)
         # --- commit

@@ -12,7 +12,7 @@ from rclpy.node import Node
 from hev_msgs_py import convert as C
 from hev_msgs_py import topics as T
 from hev_msgs_py.data import TorqueCommand
-from hev_msgs_py.node_utils import StampJoin
+from hev_msgs_py.join import StampJoin
 from hev_msgs_py.qos import qos_for
 from hev_plant_sim.node import PlantSimNode
 from hev_powertrain.config import load_vehicle
@@ -94,7 +94,7 @@ def test_lockstep_plant_speed_trace_equals_the_offline_loop(ros):
     # wait_for_nodes '' (default): the plant starts once a TORQUE_CMD publisher is matched; the test holds it
     # out of the executor until its outputs reach the controller and the monitor, so no step is lost
     plant = PlantSimNode(context=ros.context, parameter_overrides=overrides(t_end=T_END, wait_for_nodes=''))
-    wait_matched(ros, [(t, plant.pubs[t], n) for t, n in ((T.PEDAL, 2), (T.ODOM, 2), (T.POWERTRAIN, 2),
+    wait_matched(ros, [(t, plant.contract_pubs[t], n) for t, n in ((T.PEDAL, 2), (T.ODOM, 2), (T.POWERTRAIN, 2),
                                                           (T.BATTERY, 1))] + [('cmd', ctrl.pub, 2)])
     wall = run_plant(ros, plant, timeout=50.0)
     final = N_STEPS * DT_NS

@@ -29,8 +29,8 @@ def test_one_level_per_simulated_second_equal_to_the_tracker(ros):
         t_end=float(T_END), wait_for_nodes='ecms_controller,style_recognizer'))
     # the plant waits for the controller and the recogniser itself; the test also holds it until the monitor
     # is matched (it is no contract node), and the recogniser's outputs reach both the controller and the monitor
-    wait_matched(ros, [(t, plant.pubs[t], 3) for t in (T.PEDAL, T.ODOM)] + [(T.ACCEL, plant.pubs[T.ACCEL], 2),
-                      ('level', rec.pub_level, 1), ('estimate', rec.pub_estimate, 2)])
+    wait_matched(ros, [(t, plant.contract_pubs[t], 3) for t in (T.PEDAL, T.ODOM)] + [(T.ACCEL, plant.contract_pubs[T.ACCEL], 2),
+                      ('level', rec.contract_pubs[T.STYLE_LEVEL], 1), ('estimate', rec.contract_pubs[T.STYLE_ESTIMATE], 2)])
     wall = run_plant(ros, plant, timeout=55.0)
     ros.spin_until(lambda: len(mon.got[T.STYLE_ESTIMATE]) >= T_END and len(mon.got[T.STYLE_LEVEL]) >= T_END
                    and mon.got[T.ODOM] and mon.got[T.ODOM][-1].stamp_ns == N_STEPS * DT_NS, 10.0,
@@ -56,5 +56,5 @@ def test_one_level_per_simulated_second_equal_to_the_tracker(ros):
         want += tracker.add(s, ped[s].throttle, acc[s].accel, odo[s].speed, ped[s].brake)
     assert len(want) == T_END
     assert est == want                                         # stamps, levels, ΔP bit for bit, sample counts
-    assert ctrl.style_timeouts == 0 and ctrl.answered >= N_STEPS
+    assert ctrl.sync.style_timeouts == 0 and ctrl.answered >= N_STEPS
     print(f'recogniser chain, 60 s CCBC: {wall:.1f} s wall; levels {[e.level for e in est[29:]]}')

@@ -49,10 +49,10 @@ def run_graph(ros) -> dict:
         mon = g.add(Monitor(ros.context, _TOPICS))
         plant = PlantSimNode(context=ros.context, parameter_overrides=overrides(
             t_end=T_END, wait_for_nodes='ecms_controller,style_recognizer'))
-        g.wait_matched([(t, plant.pubs[t], n) for t, n in ((T.PEDAL, 3), (T.ODOM, 3), (T.POWERTRAIN, 2),
+        g.wait_matched([(t, plant.contract_pubs[t], n) for t, n in ((T.PEDAL, 3), (T.ODOM, 3), (T.POWERTRAIN, 2),
                                                            (T.BATTERY, 2), (T.PLANT_DIAGNOSTICS, 1))] +
-                       [('cmd', ctrl.pub_cmd, 2), ('ef', ctrl.pub_ef, 1), ('mode', ctrl.pub_mode, 1),
-                        ('estimate', rec.pub_estimate, 2)])
+                       [('cmd', ctrl.contract_pubs[T.TORQUE_CMD], 2), ('ef', ctrl.contract_pubs[T.EQUIVALENCE_FACTOR], 1), ('mode', ctrl.contract_pubs[T.MODE], 1),
+                        ('estimate', rec.contract_pubs[T.STYLE_ESTIMATE], 2)])
         wall = g.run_plant(plant, timeout=45.0)
         final = N_STEPS * DT_NS
         # the controller also answers the final state (the plant ignores that answer): N + 1 commands
@@ -61,7 +61,7 @@ def run_graph(ros) -> dict:
                      and mon.got[T.PLANT_DIAGNOSTICS] and mon.got[T.PLANT_DIAGNOSTICS][-1].stamp_ns == final
                      and len(mon.got[T.STYLE_ESTIMATE]) >= int(T_END), 10.0, 'the last outputs')
         g.spin_for(0.2)
-        assert ctrl.style_timeouts == 0
+        assert ctrl.sync.style_timeouts == 0
         out = {t: list(v) for t, v in mon.got.items()}
         out['wall'] = wall
         out['summary'] = plant.loop.summary()

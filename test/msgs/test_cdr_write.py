@@ -253,14 +253,26 @@ def test_returned_bytes_are_not_shared():
     assert isinstance(a, bytes) and a != b and cdr.odom_motion(a).speed == 1.0
 
 
-def test_constants_match_the_message_definitions():
-    from diagnostic_msgs.msg import DiagnosticStatus
-    from sensor_msgs.msg import BatteryState
-    assert (W._POWER_SUPPLY_STATUS_CHARGING, W._POWER_SUPPLY_STATUS_DISCHARGING,
-            W._POWER_SUPPLY_STATUS_NOT_CHARGING, W._POWER_SUPPLY_TECHNOLOGY_LION) == (
-        BatteryState.POWER_SUPPLY_STATUS_CHARGING, BatteryState.POWER_SUPPLY_STATUS_DISCHARGING,
-        BatteryState.POWER_SUPPLY_STATUS_NOT_CHARGING, BatteryState.POWER_SUPPLY_TECHNOLOGY_LION)
-    assert bytes([W._DIAG_OK, W._DIAG_WARN]) == DiagnosticStatus.OK + DiagnosticStatus.WARN
+def test_layouts_come_from_the_message_definitions():
+    """Offsets are read off the message class's own field list; a run of fields one struct packs is checked."""
+    from nav_msgs.msg import Odometry
+    lay = W.Layout(C.fill_odom(Odometry(), VehicleMotion(0, 0.0, 0.0, 0.0)))
+    # header: stamp at payload offset 0; frame 'route' and child 'base_link' strings; then 85 float64, 8-aligned
+    assert lay.offsets['header.stamp.sec'] == 4 and lay.offsets['header.frame_id'] == 12
+    assert lay.offsets['pose.pose.position.x'] == len(lay.buf) - 8 * 85
+    assert lay.offsets['twist.twist.linear.x'] == len(lay.buf) - 8 * (6 + 36)
+    assert lay.run('ddd', 'pose.pose.position.x', 'pose.pose.position.y', 'pose.pose.position.z')
+    with pytest.raises(AssertionError, match='not adjacent'):
+        lay.run('dd', 'pose.pose.position.x', 'pose.pose.position.z')
+
+
+def test_writer_table():
+    assert W.writer(T.STYLE_LEVEL) is None and W.writer(T.STYLE_ESTIMATE) is None      # 1 Hz: message objects
+    for topic, cls in W.WRITERS.items():
+        assert isinstance(W.writer(topic), cls)
+    # the environment's middleware is one the writers reproduce, so the nodes' CDR path is what the tests run
+    import rclpy
+    assert rclpy.get_rmw_implementation_identifier() in W.RMW_IMPLEMENTATIONS
 
 
 def test_bad_values_raise():
@@ -277,13 +289,6 @@ def test_module_imports_no_rclpy():
     import sys
     code = 'import sys, hev_msgs_py.cdr_write; assert "rclpy" not in sys.modules, sorted(sys.modules)'
     subprocess.run([sys.executable, '-c', code], check=True, timeout=60)
-
-
-def test_env_switch(monkeypatch):
-    monkeypatch.delenv(W.ENV_CDR_PUBLISH, raising=False)
-    assert W.enabled()
-    monkeypatch.setenv(W.ENV_CDR_PUBLISH, '0')
-    assert not W.enabled()
 
 
 def test_middleware_delivers_the_same_bytes(ros):

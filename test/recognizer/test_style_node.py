@@ -67,8 +67,8 @@ def run_graph(ros, samples, **params):
     src.create_subscription(T.spec(T.STYLE_LEVEL).msg_class(), T.STYLE_LEVEL, lambda m: got_lv.append(m.data),
                             _qos(T.STYLE_LEVEL))
     ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values())
-                   and node.pub_estimate.get_subscription_count() > 0
-                   and node.pub_level.get_subscription_count() > 0, 10.0, 'discovery')
+                   and node.contract_pubs[T.STYLE_ESTIMATE].get_subscription_count() > 0
+                   and node.contract_pubs[T.STYLE_LEVEL].get_subscription_count() > 0, 10.0, 'discovery')
     joy, acc, odom = (T.spec(t).msg_class()() for t in (T.PEDAL, T.ACCEL, T.ODOM))
     for t, thr, brk, a, v in samples:
         mot = VehicleMotion(t, v, a, 0.0)

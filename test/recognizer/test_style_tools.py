@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hev_style_recognizer import model_io
-from hev_style_recognizer.tools import eval_main, load_bag, load_csv, train_main
+from hev_experiments.style_tools import eval_main, load_bag, load_csv, train_main
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED_MODEL = ROOT / 'config' / 'style_model.json'

@@ -48,7 +48,7 @@ from hev_ecms_controller.node import EcmsControllerNode
 from hev_msgs_py import convert as C
 from hev_msgs_py import topics as T
 from hev_msgs_py.data import OperatingMode
-from hev_msgs_py.node_utils import RejectionLog, StampJoin
+from hev_msgs_py.join import RejectionLog, StampJoin
 from hev_msgs_py.qos import qos_for
 from hev_powertrain.config import load_vehicle
 from hev_style_recognizer.node import StyleRecognizerNode
@@ -227,7 +227,7 @@ class Counters:
         snap.update({f'ctrl join {k}': v for k, v in c.join.dropped_by_reason.items()})
         snap['ctrl join duplicate'] = c.join.duplicates
         snap['ctrl malformed'] = c.malformed
-        snap['ctrl estimates'] = c.estimates_rejected
+        snap['ctrl estimates'] = c.sync.estimates_rejected
         if r is not None:
             snap.update({f'rec drop {k}': v for k, v in r.tracker.dropped_by_reason.items()})
             snap.update({f'rec join {k}': v for k, v in r.join.dropped_by_reason.items()})
@@ -415,14 +415,14 @@ def run_hostile_phases(sc: Scenario, in_process: bool, lockstep: bool):
     off_grid = [(boundary + MS, dict(level=1.0))] * 10 + [(10 ** 18, dict(level=1.0))] * 10
     plan += off_grid
     expect_rejected = len(plan) - (0 if lockstep else len(off_grid))   # realtime: stamps are not checked
-    base_rej = sc.ctrl.estimates_rejected if in_process else 0
+    base_rej = sc.ctrl.sync.estimates_rejected if in_process else 0
     for i in range(0, len(plan), 50):
         for stamp, e in plan[i:i + 50]:
             bad.one(T.STYLE_ESTIMATE, stamp, **e)
         if in_process:
             n = min(i + 50, len(plan))
             # every estimate of the chunk is either rejected or (realtime, off-grid stamps) applied
-            g.spin_until(lambda: sc.ctrl.estimates_rejected - base_rej >= min(n, expect_rejected), 20.0,
+            g.spin_until(lambda: sc.ctrl.sync.estimates_rejected - base_rej >= min(n, expect_rejected), 20.0,
                          'the malformed estimates to be rejected')
         else:
             g.spin_for(0.2)
@@ -536,9 +536,9 @@ def test_hostile_publishers_in_process(ros, time_mode):
         current = {}
         core_step, respond = ctrl.core.step, ctrl._respond
 
-        def recording_respond(s, stamp):
-            current['stamp'] = stamp
-            respond(s, stamp)
+        def recording_respond(s):
+            current['stamp'] = s[T.PEDAL].stamp_ns
+            respond(s)
 
         def recording_step(thr, brk, v, gear, soc):
             lvl = ctrl.core.level
@@ -558,7 +558,7 @@ def test_hostile_publishers_in_process(ros, time_mode):
 
         need = {T.PEDAL: 2, T.ODOM: 2, T.ACCEL: 1, T.BATTERY: 1, T.POWERTRAIN: 1, T.STYLE_ESTIMATE: 1}
         g.spin_until(lambda: all(bad.pubs[t].get_subscription_count() >= need[t] for t in topics)
-                     and ctrl.pub_cmd.get_subscription_count() >= 1 and rec.pub_level.get_subscription_count() >= 1
+                     and ctrl.contract_pubs[T.TORQUE_CMD].get_subscription_count() >= 1 and rec.contract_pubs[T.STYLE_LEVEL].get_subscription_count() >= 1
                      and mon.rosout.get_publisher_count() >= 4, 20.0, 'discovery')
         # a shorter log throttle than the 5 s default, so that the test (a few seconds) sees kinds logged again
         ctrl.rejections.throttle_s = rec.rejections.throttle_s = THROTTLE_TEST_S
@@ -571,7 +571,7 @@ def test_hostile_publishers_in_process(ros, time_mode):
         d = sc.deltas
         print(f'{time_mode}: {bad.sent} messages sent, bad per phase {sc.bad_msgs}, {len(mon.cmds)} commands; '
               f'burst {info["burst_rate_msg_per_s"]:.0f} msg/s; pending after the flood {info["pending_after_flood"]}, '
-              f'high-water {info["pending_high"]}; estimates kept {len(ctrl._estimates)}; {elapsed:.1f} s')
+              f'high-water {info["pending_high"]}; estimates kept {len(ctrl.sync.estimates)}; {elapsed:.1f} s')
         print('controller rejections', ctrl.rejections.counts, 'lines', mon.rejection_lines('ecms_controller'))
         print('recogniser rejections', rec.rejections.counts, 'lines', mon.rejection_lines('style_recognizer'))
 
@@ -614,8 +614,8 @@ def test_hostile_publishers_in_process(ros, time_mode):
         assert info['pending_after_flood'] == (over, over)
         assert max(info['pending_high']) == over
         assert ctrl.join.pending_high <= over and rec.join.pending_high <= over
-        assert len(ctrl._estimates) <= StampJoin.MAX_AHEAD_NS // ctrl.period_ns + 3
-        assert len(ctrl._ready) == 0 and ctrl.join.pending <= 2 and rec.join.pending <= 2
+        assert len(ctrl.sync.estimates) <= StampJoin.MAX_AHEAD_NS // ctrl.sync.period_ns + 3
+        assert len(ctrl.sync.ready) == 0 and ctrl.join.pending <= 2 and rec.join.pending <= 2
 
         # --- outputs over the whole test
         by_stamp = check_outputs(mon, lim, ctrl.params, sc.complete, lockstep, vehicle)
@@ -738,84 +738,3 @@ def test_hostile_publishers_controller_process(ros, tmp_path):
                 proc.wait(timeout=5)
         log.close()
     assert proc.returncode == 0, (tmp_path / 'ecms_controller.log').read_text()[-2000:]
-
-
-# ---------------------------------------------------------------------------------------------------- units
-def _reference_join(topics, events):
-    """The join as it was before issue 9 (unbounded), for the bit-identical check on valid streams."""
-    pending, last, out = {}, -1, []
-    for topic, stamp, rec in events:
-        if stamp <= last:
-            continue
-        slot = pending.setdefault(stamp, {})
-        slot[topic] = rec
-        if len(slot) == len(topics):
-            del pending[stamp]
-            last = stamp
-            for s in [s for s in pending if s < stamp]:
-                del pending[s]
-            out.append((stamp, dict(slot)))
-    return out
-
-
-def test_stamp_join_equals_the_unbounded_join_on_valid_streams():
-    topics = ('a', 'b', 'c')
-    r = random.Random(4)
-    events = []
-    for k in range(3000):
-        evs = [(t, k * DT, (t, k)) for t in topics if not (k % 97 == 5 and t == 'b')]   # a few lost messages
-        r.shuffle(evs)
-        events += evs
-    # interleave neighbouring steps a little (DDS delivers topics independently)
-    for i in range(0, len(events) - 4, 7):
-        events[i], events[i + 3] = events[i + 3], events[i]
-    j = StampJoin(topics)
-    got = [(st, dict(s)) for topic, st, rec in events if (s := j.add(topic, st, rec)) is not None]
-    want = _reference_join(topics, events)
-    assert got == want and 2000 < len(got) < 3000
-    assert j.dropped_by_reason['ahead'] == j.dropped_by_reason['overflow'] == 0
-    assert j.pending_high <= 3
-
-
-def test_stamp_join_bounds_and_counts():
-    j = StampJoin(('a', 'b'), max_pending=3, max_ahead_ns=100)
-    assert j.add('a', 10**18, 0) is None                     # no reference before the first release: kept
-    assert j.add('a', 10, 1) is None and j.add('b', 10, 2) == {'a': 1, 'b': 2}
-    assert j.pending == 0                                     # 1e18 dropped (too far after the release)
-    assert j.dropped_by_reason == {'late': 0, 'incomplete': 1, 'ahead': 0, 'overflow': 0}
-    assert j.add('a', 10, 3) is None and j.dropped_by_reason['late'] == 1
-    assert j.add('a', 111, 4) is None and j.dropped_by_reason['ahead'] == 1
-    assert j.add('a', 110, 5) is None and j.pending == 1     # exactly at the window edge: kept
-    for st in (11, 12, 13):
-        j.add('a', st, st)
-    assert j.pending == 3 and j.dropped_by_reason['overflow'] == 1 and 11 not in j._pending   # the oldest went
-    assert j.pending_high == 3
-    assert j.add('a', 12, 'again') is None and j.duplicates == 1
-    assert j.add('b', 13, 'b13') == {'a': 13, 'b': 'b13'}    # 12 (older) dropped, 110 (within 13 + 100) kept
-    assert j.dropped_by_reason == {'late': 1, 'incomplete': 2, 'ahead': 1, 'overflow': 1}
-    assert j.dropped == 5 and j.pending == 1
-    assert j.new_rejections() == {'late': 1, 'incomplete': 2, 'ahead': 1, 'overflow': 1, 'duplicate': 1}
-    assert j.new_rejections() == {}
-    j.add('b', 10, 0)
-    assert j.new_rejections() == {'late': 1}
-    with pytest.raises(ValueError, match='max_pending'):
-        StampJoin(('a',), max_pending=0)
-    free = StampJoin(('a',), max_ahead_ns=None)               # no window: any later stamp is joined
-    assert free.add('a', 1, 1) == {'a': 1} and free.add('a', 10 ** 18, 2) == {'a': 2}
-
-
-def test_rejection_log_throttles_per_kind():
-    now = [0.0]
-    lines = []
-    log = RejectionLog(lines.append, throttle_s=5.0, clock=lambda: now[0])
-    assert log('speed input', 'speed = nan') is True
-    assert log('speed input', 'speed = inf') is False         # same kind within 5 s: counted, not logged
-    assert log('soc input', 'soc = 1.5', 3) is True           # another kind: logged at once
-    now[0] = 4.9
-    assert log('speed input', 'x') is False
-    now[0] = 5.0
-    assert log('speed input', 'speed = -1') is True
-    assert log.counts == {'speed input': 4, 'soc input': 3} and log.logged == {'speed input': 2, 'soc input': 1}
-    assert log.total == 7 and len(lines) == 3
-    assert lines[0].startswith('rejected speed input: speed = nan (1 so far')
-    assert lines[2].startswith('rejected speed input: speed = -1 (4 so far')

@@ -53,8 +53,8 @@ class Rig:
                                       else None, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         ros.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in self.pubs.values())
                        and self.pub_est.get_subscription_count() >= 1
-                       and self.ctrl.pub_cmd.get_subscription_count() >= 1
-                       and self.ctrl.pub_ef.get_subscription_count() >= 1, 20.0, 'discovery')
+                       and self.ctrl.contract_pubs[T.TORQUE_CMD].get_subscription_count() >= 1
+                       and self.ctrl.contract_pubs[T.EQUIVALENCE_FACTOR].get_subscription_count() >= 1, 20.0, 'discovery')
         self.k = 0
 
     def step(self, timeout=20.0):
@@ -97,7 +97,7 @@ def test_lockstep_silent_recogniser_degrades_once_and_resumes(ros):
                 if p in (1, 2, 3, 7, 8):
                     rig.estimate(p, 3)
                 if p == 7:      # degraded: no wait at the boundary, the level applies once it has arrived
-                    ros.spin_until(lambda: not rig.ctrl.style_degraded, 5.0, 'the estimate of period 7')
+                    ros.spin_until(lambda: not rig.ctrl.sync.style_degraded, 5.0, 'the estimate of period 7')
             k, t0 = rig.k, time.monotonic()
             efs[k] = (rig.step(), time.monotonic() - t0)
     ef = {k: v[0] for k, v in efs.items()}
@@ -111,7 +111,7 @@ def test_lockstep_silent_recogniser_degrades_once_and_resumes(ros):
     assert efs[250][1] < 0.45 and efs[300][1] < 0.45
     # the estimate of period 7 arrives: adaptation resumes from boundary 7 s
     assert all(ef[k] == pytest.approx(_ef(3)) for k in range(350, 400)), [ef[k] for k in range(345, 400)]
-    assert rig.ctrl.degradations == 1 and not rig.ctrl.style_degraded and rig.ctrl.answered == 400
+    assert rig.ctrl.sync.degradations == 1 and not rig.ctrl.sync.style_degraded and rig.ctrl.answered == 400
     ros.spin_for(0.3)
     assert len(rig.warnings('degrading to constant-EF ECMS')) == 1, [m.msg for m in rig.logs]
     assert len(rig.warnings('style adaptation resumed')) == 1
@@ -134,7 +134,7 @@ def test_lockstep_recogniser_gone_degrades_without_waiting(ros):
     efs = [rig.step() for _ in range(100)]
     assert time.monotonic() - t0 < 25.0                # not one 30 s wait
     assert all(e == pytest.approx(_ef(0)) for e in efs)
-    assert rig.ctrl.style_degraded and rig.ctrl.degradations == 1
+    assert rig.ctrl.sync.style_degraded and rig.ctrl.sync.degradations == 1
     ros.spin_for(0.3)
     msgs = rig.warnings('degrading to constant-EF ECMS')
     assert len(msgs) == 1 and 'gone' in msgs[0]
@@ -146,10 +146,10 @@ def test_realtime_silent_recogniser_degrades_and_resumes(ros):
     ros.spin_until(lambda: rig.ctrl.core.level == 2, 5.0, 'level 2 applied')
     assert rig.step() == pytest.approx(_ef(2))
     # silent for more than period (1 s) + 0.3 s: the watchdog (20 Hz timer) degrades
-    ros.spin_until(lambda: rig.ctrl.style_degraded, 5.0, 'degradation')
+    ros.spin_until(lambda: rig.ctrl.sync.style_degraded, 5.0, 'degradation')
     assert rig.step() == pytest.approx(_ef(0))
     rig.estimate(3, -1)
-    ros.spin_until(lambda: not rig.ctrl.style_degraded, 5.0, 'resumption')
+    ros.spin_until(lambda: not rig.ctrl.sync.style_degraded, 5.0, 'resumption')
     assert rig.step() == pytest.approx(_ef(-1))
     ros.spin_for(0.3)
     assert len(rig.warnings('degrading to constant-EF ECMS')) == 1

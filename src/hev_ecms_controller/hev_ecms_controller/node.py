@@ -63,16 +63,11 @@ class EcmsControllerNode(HevNode):
         self.send_cmd = self.contract_output(T.TORQUE_CMD)
         self.send_ef = self.contract_output(T.EQUIVALENCE_FACTOR)
         self.send_mode = self.contract_output(T.MODE)
-        self.inputs = self.join_inputs(_INPUTS, self._on_inputs, what='step')
+        self.join_inputs(_INPUTS, self._on_inputs, what='step')
         self.contract_subscription(T.STYLE_ESTIMATE, self._on_estimate)
         self.create_timer(0.05, self._on_timer)
         self.get_logger().info(f'strategy {self.params.strategy}, s0 = {self.core.s0:.4f} '
                                f'({self.core.s0_info.get("source")}), {self.time_mode}')
-
-    @property
-    def join(self):
-        """The StampJoin of the four inputs (its counters: what was dropped, and why)."""
-        return self.inputs.join
 
     # ------------------------------------------------------------------ inputs
     def _on_inputs(self, s: dict):

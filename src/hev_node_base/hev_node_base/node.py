@@ -68,6 +68,7 @@ class HevNode(Node):
         self.settings = self._declare(self.param_table)
         #: rejected inputs by kind, each kind logged at once and then at most every 5 s, with a count
         self.rejections = RejectionLog(self.get_logger().warning)
+        self.inputs: InputJoin | None = None     # see join_inputs
         self.publishes_cdr = (self.settings.publish_cdr and
                               rclpy.get_rmw_implementation_identifier() in cdr_write.RMW_IMPLEMENTATIONS)
 
@@ -87,6 +88,11 @@ class HevNode(Node):
         return tuple(sorted({n.strip() for n in raw.split(',') if n.strip()}))
 
     # ------------------------------------------------------------------ outputs
+    @property
+    def contract_pubs(self) -> dict:
+        """topic -> this node's publisher of it (matching, acknowledgements)."""
+        return self._contract_pubs
+
     def contract_publisher(self, topic: str):
         s = T.spec(topic)
         pub = self.create_publisher(s.msg_class(), topic, Q.PROFILES[s.qos])
@@ -141,7 +147,7 @@ class HevNode(Node):
         them by stamp and call ``on_set({topic: record})`` for each complete set; rejections (malformed messages,
         stamps the join cannot use) are logged per kind. Serialized + the cdr readers: rclpy's deserializer costs
         20-80 us per message, on the lockstep's critical path; the readers give the same records for 2-9 us."""
-        join = InputJoin(readers, self.rejections, what)
+        join = self.inputs = InputJoin(readers, self.rejections, what)
         add = join.add
 
         def on_message(topic, raw):
@@ -151,6 +157,16 @@ class HevNode(Node):
         for topic in readers:
             self.contract_subscription(topic, lambda raw, t=topic: on_message(t, raw), raw=True)
         return join
+
+    @property
+    def join(self):
+        """The StampJoin of the joined inputs (its counters: what was dropped, and why)."""
+        return self.inputs.join
+
+    @property
+    def malformed(self) -> int:
+        """Input messages dropped because they break the contract's layout."""
+        return self.inputs.malformed
 
     def unmatched_inputs(self) -> list[str]:
         """Contract subscriptions of this node whose publisher (per the contract) is a waited-for node but which have

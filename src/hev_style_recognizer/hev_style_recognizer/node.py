@@ -49,7 +49,7 @@ class StyleRecognizerNode(HevNode):
         self.published = 0
         self.send_level = self.contract_output(T.STYLE_LEVEL)
         self.send_estimate = self.contract_output(T.STYLE_ESTIMATE)
-        self.inputs = self.join_inputs(_INPUTS, self._on_sample, what='sample')
+        self.join_inputs(_INPUTS, self._on_sample, what='sample')
         self._wall_clock = None
         if s.time_source == 'wall':
             self._wall_clock = Clock(clock_type=ClockType.SYSTEM_TIME)
@@ -60,15 +60,6 @@ class StyleRecognizerNode(HevNode):
         self.get_logger().info(
             f'model {self.model_path}: features {",".join(self.tracker.features)}, T = {self.tracker.period_s:g} s, '
             f'idle below {self.tracker.idle_speed_mps:g} m/s, time source {s.time_source}')
-
-    @property
-    def join(self):
-        """The StampJoin of the three inputs (its counters: what was dropped, and why)."""
-        return self.inputs.join
-
-    @property
-    def malformed(self) -> int:
-        return self.inputs.malformed
 
     # ------------------------------------------------------------------ inputs
     def _on_sample(self, got: dict):

@@ -1,6 +1,6 @@
 """Plant-step and closed-loop timing (not a test): ``.venv/bin/python benchmarks/bench_plant.py``.
 
-Budget (PLAN.md): plant step <= 30 us median; a full CCBC offline run (plant + driver + controller)
+Budget (benchmarks/run_all.py): plant step <= 30 us median; a full CCBC offline run (plant + driver + controller)
 should take a few seconds at most.
 """
 import statistics

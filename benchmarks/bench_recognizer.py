@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Benchmark of the style recogniser's batch hot path (budget: >= 1e6 samples/s on one core, PLAN.md).
+"""Benchmark of the style recogniser's batch hot path (budget: >= 1e6 samples/s on one core, the performance
+budget of benchmarks/run_all.py).
 
 Fits a StyleRecognizer on synthetic two-class (throttle, accel) data, then times ``delta_p`` on 1e6 samples and
 ``levels`` on 20 000 one-second windows of 50 samples (50 Hz, Eq. 25).  Prints the median over several

@@ -1,8 +1,18 @@
-"""Shared pytest fixtures.
+"""Shared pytest fixtures, options and test tiers.
 
 ``ros`` gives each integration test its own rclpy Context, a SingleThreadedExecutor bound to it and a private
-ROS_DOMAIN_ID (also exported to child processes started through ``ros.env``), so tests never see each other's
-traffic; every wait in it has a deadline, so a test fails instead of hanging.
+ROS_DOMAIN_ID (also given to child processes started with ``ros.env``), so tests never see each other's traffic;
+every wait in it has a deadline, so a test fails instead of hanging. Nothing here (or in any test) changes the
+process's environment: domain ids are passed explicitly, to rclpy.init and in each child's ``env``.
+
+Options: ``--ros-domain-id N`` (the first domain id to use, instead of one derived from the pid: to keep clear of
+another ROS graph on the same machine) and ``--ecms-vehicle synthetic`` (the controller tests of test/ecms on a
+synthetic vehicle instead of the shipped one, see test/ecms/conftest.py).
+
+Tiers (markers, see pytest.ini): ``slow`` (>= ~20 s), ``graph`` (nodes exchanging messages over DDS),
+``process`` (starts the project's programs as child processes). The fast tier, for the edit-test loop:
+``.venv/bin/python -m pytest -m "not slow and not graph and not process"``; the full suite (``make test``, CI)
+runs everything.
 """
 from __future__ import annotations
 
@@ -13,8 +23,23 @@ import time
 import pytest
 
 # Domain ids 0..101 are safe on Linux for any participant count. Each test gets a different one, offset by the pid
-# so that two pytest processes running side by side are unlikely to share one.
+# so that two pytest processes running side by side are unlikely to share one (or from --ros-domain-id).
 _DOMAIN_IDS = itertools.count((os.getpid() * 7) % 80)
+
+
+def pytest_addoption(parser):
+    parser.addoption('--ros-domain-id', type=int, default=None,
+                     help='first ROS_DOMAIN_ID the tests use (default: derived from the pid)')
+    parser.addoption('--ecms-vehicle', choices=('shipped', 'synthetic'), default='shipped',
+                     help='vehicle of the test/ecms controller tests (synthetic: built from the model classes with '
+                          'plausible maps and a non-zero auxiliary load)')
+
+
+def pytest_configure(config):
+    first = config.getoption('--ros-domain-id')
+    if first is not None:
+        global _DOMAIN_IDS
+        _DOMAIN_IDS = itertools.count(first - 10)
 
 
 def _next_domain_id() -> int:
@@ -34,8 +59,8 @@ class RosTestEnv:
 
     @property
     def env(self) -> dict:
-        """Environment for child processes: the whole environment (see ROS_NOTES on the wheels' bootstrap) plus
-        this test's domain id."""
+        """Environment for child processes: the whole environment (the ROS wheels re-exec Python with the library
+        path they need, so a child must inherit it) plus this test's domain id."""
         e = dict(os.environ)
         e['ROS_DOMAIN_ID'] = str(self.domain_id)
         return e
@@ -81,4 +106,10 @@ def ros():
 @pytest.fixture
 def domain_id() -> int:
     """A private ROS_DOMAIN_ID for tests that only start child processes."""
+    return _next_domain_id()
+
+
+@pytest.fixture(scope='session')
+def session_domain_id() -> int:
+    """One private ROS_DOMAIN_ID for a whole session's shared processes and contexts (test/bag)."""
     return _next_domain_id()

@@ -1,5 +1,4 @@
 """The packages under src/ build with colcon as on a stock Jazzy install, into the layout `ros2 run` expects."""
-import ast
 import os
 import shutil
 import subprocess
@@ -17,14 +16,12 @@ NODES = {'hev_plant_sim': 'plant_sim', 'hev_style_recognizer': 'style_recognizer
 
 
 def console_scripts(pkg: str) -> list[str]:
-    """Executable names declared in a package's setup.py (parsed, not executed)."""
-    tree = ast.parse((SRC / pkg / 'setup.py').read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Dict):
-            for k, v in zip(node.keys, node.values):
-                if isinstance(k, ast.Constant) and k.value == 'console_scripts':
-                    return [e.value.split('=')[0].strip() for e in v.elts]
-    return []
+    """Executable names declared in a package's setup.cfg (its metadata, read as data)."""
+    import configparser
+    cfg = configparser.ConfigParser()
+    cfg.read(SRC / pkg / 'setup.cfg')
+    text = cfg.get('options.entry_points', 'console_scripts', fallback='')
+    return [line.split('=')[0].strip() for line in text.splitlines() if line.strip()]
 
 
 def test_every_package_is_a_format3_ament_python_package():
@@ -37,6 +34,7 @@ def test_every_package_is_a_format3_ament_python_package():
         assert (SRC / pkg / 'resource' / pkg).is_file(), pkg
         cfg = (SRC / pkg / 'setup.cfg').read_text()
         assert f'install_scripts=$base/lib/{pkg}' in cfg, pkg
+        assert f'name = {pkg}' in cfg and f'share/{pkg} = package.xml' in cfg, pkg
         deps = {e.text for e in root.iter() if e.tag.endswith('depend')}
         src_imports = ' '.join(p.read_text() for p in (SRC / pkg / pkg).rglob('*.py'))
         for ros_dep in ('rclpy', 'numpy', 'scipy', 'yaml', 'matplotlib'):
@@ -78,6 +76,27 @@ def test_colcon_build_installs_ros2_run_layout(tmp_path):
     out = subprocess.run([sys.executable, '-c', 'import hev_msgs_py, sys; print(hev_msgs_py.__file__)'],
                          capture_output=True, text=True, env=env, cwd=tmp_path, timeout=60)
     assert out.returncode == 0 and str(inst) in out.stdout, out.stderr
+
+
+@pytest.mark.skipif(shutil.which('colcon', path=os.path.dirname(sys.executable)) is None,
+                    reason='colcon not installed in this environment')
+def test_each_package_builds_alone(tmp_path):
+    """No package needs another one's sources to build: each is built on its own (``--base-paths src/<pkg>``) into
+    its own install tree, with its console scripts and data files."""
+    colcon = shutil.which('colcon', path=os.path.dirname(sys.executable))
+    shutil.copytree(ROOT / 'src', tmp_path / 'ws' / 'src', ignore=shutil.ignore_patterns('*.egg-info', '__pycache__'))
+    shutil.copytree(ROOT / 'config', tmp_path / 'ws' / 'config')
+    ws = tmp_path / 'ws'
+    for pkg in PACKAGES:
+        inst = ws / f'install_{pkg}'
+        proc = subprocess.run([colcon, '--log-base', str(ws / f'log_{pkg}'), 'build', '--base-paths', f'src/{pkg}',
+                               '--build-base', f'build_{pkg}', '--install-base', str(inst)],
+                              cwd=ws, capture_output=True, text=True, timeout=300, env=dict(os.environ))
+        assert proc.returncode == 0, pkg + proc.stdout[-2000:] + proc.stderr[-2000:]
+        assert sorted(p.name for p in inst.iterdir() if p.is_dir()) == [pkg], pkg
+        assert (inst / pkg / 'share' / pkg / 'package.xml').is_file(), pkg
+        for exe in console_scripts(pkg):
+            assert (inst / pkg / 'lib' / pkg / exe).is_file(), f'{pkg}: {exe}'
 
 
 def check_launch_file(launch: Path, inst: Path):

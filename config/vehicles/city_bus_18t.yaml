@@ -61,7 +61,7 @@ engine:
 
 motor:
   max_torque: {value: 650.0, unit: N*m}      # Table I +-650 N*m
-  max_power: {value: 150000.0, unit: W}      # Table I "150" read as 150 kW peak power (PAPER_NOTES §1):
+  max_power: {value: 150000.0, unit: W}      # Table I "150" read as 150 kW peak power (no unit given):
                                              #   constant torque to 150 kW/650 N*m = 2204 rpm, constant power above
   nominal_speed: {value: 2600.0, unit: rpm}  # Table I
   max_speed: {value: 3000.0, unit: rpm}      # mechanical limit we allow (map covers it); torque 0 above

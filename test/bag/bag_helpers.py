@@ -1,5 +1,4 @@
 """Shared message builders for the hev_bag_tools tests."""
-import os
 import sys
 from pathlib import Path
 
@@ -44,6 +43,3 @@ def script(name):
     assert p.exists(), f'{p} missing: pip install -e src/hev_bag_tools'
     return str(p)
 
-
-def env():
-    return os.environ.copy()

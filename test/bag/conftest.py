@@ -1,26 +1,23 @@
-"""Fixtures for hev_bag_tools tests (pattern of /work/shared/ROS_NOTES.md "Testing nodes").
+"""Fixtures for hev_bag_tools tests.
 
-- a private ROS_DOMAIN_ID for the whole test process (set before any rclpy context exists; children inherit it)
-- ``ros_context``: a fresh rclpy Context per test, shut down afterwards
+- one private ROS_DOMAIN_ID for these tests (``session_domain_id`` of test/conftest.py, or ``--ros-domain-id``),
+  given explicitly to every rclpy context and child process (the process's environment is never changed)
+- ``ros_context``: a fresh rclpy Context per test on that domain, shut down afterwards
 - ``spin_until``: spin an executor until a predicate holds or a deadline passes
-- ``procs``: start child processes (whole environment, own session) and always reap them
+- ``procs``: start child processes (whole environment + the domain id, own session) and always reap them
 """
 import os
 import signal
 import subprocess
-import sys
 import time
 
 import pytest
 
-os.environ['ROS_DOMAIN_ID'] = os.environ.get('HEV_TEST_DOMAIN_ID', str(1 + os.getpid() % 200))
-
-
 @pytest.fixture
-def ros_context():
+def ros_context(session_domain_id):
     import rclpy
     ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+    rclpy.init(context=ctx, domain_id=session_domain_id)
     try:
         yield ctx
     finally:
@@ -43,13 +40,18 @@ def spin():
 
 
 class Procs:
-    def __init__(self, tmp_path):
+    def __init__(self, tmp_path, domain_id):
         self.tmp = tmp_path
+        self.env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
         self.items = []
+
+    def use_domain(self, domain_id: int):
+        """Start the next children on another ROS_DOMAIN_ID."""
+        self.env['ROS_DOMAIN_ID'] = str(domain_id)
 
     def start(self, args, name='child'):
         out = open(self.tmp / f'{name}.out', 'w+')
-        p = subprocess.Popen(list(args), env=os.environ.copy(), stdout=out, stderr=subprocess.STDOUT,
+        p = subprocess.Popen(list(args), env=self.env, stdout=out, stderr=subprocess.STDOUT,
                              start_new_session=True)
         p.log = out
         p.log_path = self.tmp / f'{name}.out'
@@ -73,8 +75,8 @@ class Procs:
 
 
 @pytest.fixture
-def procs(tmp_path):
-    ps = Procs(tmp_path)
+def procs(tmp_path, session_domain_id):
+    ps = Procs(tmp_path, session_domain_id)
     try:
         yield ps
     finally:

@@ -17,7 +17,6 @@ GraphRun.stop). Each test takes a few seconds (the module's original run ~5 s in
 """
 import dataclasses
 import math
-import os
 import signal
 import subprocess
 import time
@@ -130,7 +129,7 @@ def _wait(p, timeout, procs):
 
 
 @pytest.fixture(scope='module')
-def original(tmp_path_factory):
+def original(tmp_path_factory, session_domain_id):
     """The original run: moderate-3, ecms, 18 s, recorded in-process. Returns (bag path, cycle path)."""
     d = tmp_path_factory.mktemp('original')
     cycle = d / 'stopgo.csv'
@@ -138,7 +137,7 @@ def original(tmp_path_factory):
     bag = d / 'run' / 'bags' / 'moderate-3_ecms'
     bag.parent.mkdir(parents=True)
     summary = run_lockstep_in_process(bag, {'driver': 'moderate-3', 'cycle': str(cycle), 't_end': T_END},
-                                      {'strategy': 'ecms'}, int(os.environ['ROS_DOMAIN_ID']))
+                                      {'strategy': 'ecms'}, session_domain_id)
     assert summary['steps'] == N_STEPS
     return bag, cycle
 
@@ -239,8 +238,8 @@ def test_bag_driver_clear_errors(tmp_path):
     assert issubclass(BagDriverError, ValueError)       # plant_sim: one-line error, exit 2 (run_node)
 
 
-def test_plant_sim_driver_bag_error_exits_2_with_one_line(tmp_path, procs, monkeypatch, domain_id):
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+def test_plant_sim_driver_bag_error_exits_2_with_one_line(tmp_path, procs, domain_id):
+    procs.use_domain(domain_id)
     p = procs.start([script('plant_sim'), '--ros-args', '-p', 'driver:=bag', '-p',
                      f'driver_bag:={tmp_path / "missing_bag"}'], 'plant')
     assert _wait(p, 40, procs) == 2
@@ -310,11 +309,11 @@ def test_closed_loop_other_strategy_as_processes(original, tmp_path, domain_id):
 
 
 # --------------------------------------------------------------------------- open loop (hev_bag_play)
-def test_open_loop_replay_recomputes_the_original_outputs(original, tmp_path, procs, monkeypatch, domain_id):
+def test_open_loop_replay_recomputes_the_original_outputs(original, tmp_path, procs, domain_id):
     """hev_bag_play --topics <the nodes' inputs> --rate 1 into style_recognizer + ecms_controller (lockstep), their
     outputs recorded anew with hev_bag_record: the same strategy recomputes the original outputs exactly."""
     from hev_powertrain.paths import config_path
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    procs.use_domain(domain_id)
     bag, _cycle = original
     new = tmp_path / 'rerun'
     # idle timeout 5 s: above Fast DDS's 3 s heartbeat period, after which a reliable writer repairs a lost sample

@@ -1,10 +1,9 @@
 """Fixtures for the ECMS controller tests.
 
-``vehicle``: the project's real vehicle (hev_powertrain.config.load_vehicle()).  ECMS_TEST_SYNTHETIC=1
-swaps in a synthetic vehicle built from hev_powertrain's own model classes with plausible city-bus maps
+``vehicle``: the project's real vehicle (hev_powertrain.config.load_vehicle()).  ``--ecms-vehicle synthetic``
+(an option of test/conftest.py) swaps in a synthetic vehicle built from hev_powertrain's own model classes with plausible city-bus maps
 and a non-zero auxiliary load (exercises the aux paths of the SoC window / battery limits)."""
 import math
-import os
 
 import numpy as np
 import pytest
@@ -51,8 +50,8 @@ def synthetic_vehicle():
 
 
 @pytest.fixture(scope='session')
-def vehicle():
-    if os.environ.get('ECMS_TEST_SYNTHETIC'):
+def vehicle(pytestconfig):
+    if pytestconfig.getoption('--ecms-vehicle') == 'synthetic':
         return synthetic_vehicle()
     from hev_powertrain.config import load_vehicle
     return load_vehicle()

@@ -1,7 +1,7 @@
 """Regenerative braking (Eq. 31): δ_a = 1.2 only while aggressive, capped by the overload factor."""
 import pytest
 
-from hev_msgs_py.data import MODE_NAMES, OperatingMode
+from hev_msgs_py.data import OperatingMode
 from hev_ecms_controller.config import EcmsParams
 from hev_ecms_controller.ecms import EcmsController
 from hev_ecms_controller.regen import regen_delta, regen_split

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hev_msgs_py.data import MODE_NAMES, OperatingMode
+from hev_msgs_py.data import MODE_NAMES
 from hev_ecms_controller.config import EcmsParams
 from hev_ecms_controller.ecms import EcmsController
 from hev_ecms_controller.strategies import STRATEGIES

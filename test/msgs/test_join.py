@@ -107,7 +107,7 @@ def test_input_join_reads_joins_and_logs_every_rejection():
     # a Joy without the contract's two axes: malformed, counted and logged; the join never sees it
     assert j.add('/p', b'\x00\x01\x00\x00' + struct.pack('<iII', 0, DT, 1) + b'\x00' + bytes(3) + struct.pack('<I', 1)
                  + struct.pack('<f', 0.5) + struct.pack('<I', 0)) is None
-    assert j.malformed == 1 and lines[-1].startswith(f'rejected malformed /p: ') and log.counts['malformed /p'] == 1
+    assert j.malformed == 1 and lines[-1].startswith('rejected malformed /p: ') and log.counts['malformed /p'] == 1
     # a repeated stamp: late, logged with what it means and where
     assert j.add('/p', pedal.write(PedalSample(0, 0.25, 0.0, 1))) is None
     assert lines[-1].startswith('rejected late stamp: stamped at or before the last joined step')

@@ -48,7 +48,7 @@ from hev_ecms_controller.node import EcmsControllerNode
 from hev_msgs_py import convert as C
 from hev_msgs_py import topics as T
 from hev_msgs_py.data import OperatingMode
-from hev_msgs_py.join import RejectionLog, StampJoin
+from hev_msgs_py.join import StampJoin
 from hev_msgs_py.qos import qos_for
 from hev_powertrain.config import load_vehicle
 from hev_style_recognizer.node import StyleRecognizerNode

@@ -44,7 +44,7 @@ class CycleError(ConfigError):
     """A drive-cycle file or name is unusable; the message names the file and the line.
 
     A :class:`hev_powertrain.errors.ConfigError` (one family for every user-facing configuration
-    mistake, PLAN.md), but with a free-form message ``"<file>:<line>: <what is wrong>"`` because a
+    mistake: one line naming file, key, value and what is allowed), but with a free-form message ``"<file>:<line>: <what is wrong>"`` because a
     cycle's defects sit on lines, not keys.  Attributes: ``file``, ``line`` (or None), ``key``
     (``'line <n>'`` or ``''``), ``got`` (the offending text or value), ``expected``.
     """

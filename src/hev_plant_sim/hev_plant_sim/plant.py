@@ -98,7 +98,8 @@ def describe_clip_flags(flags: int):
 
 
 class PlantCommand:
-    """What a controller asks of the plant for one step (PLAN.md contract).
+    """What a controller asks of the plant for one step (the torque command of the topic contract,
+    ``hev_msgs_py.data.TorqueCommand``, as the plant takes it).
 
     t_engine_Nm: engine brake torque at the clutch; t_motor_Nm: motor torque at the gearbox input
     (> 0 motoring, < 0 generating); t_friction_brake_wheel_Nm: friction brake torque at the wheels

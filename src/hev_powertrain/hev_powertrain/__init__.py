@@ -1,5 +1,5 @@
 """Pure-Python powertrain models of the parallel-hybrid city bus: engine, motor, battery, driveline, pedal map,
-config loading. No ROS imports here (see PLAN.md)."""
+config loading. No ROS imports here (test/test_boundaries.py checks it)."""
 from .errors import BatteryLimitError, ConfigError, ConfigNotFoundError
 
 __all__ = ['BatteryLimitError', 'ConfigError', 'ConfigNotFoundError', 'load_vehicle']

@@ -7,7 +7,7 @@ Units: speed n in rpm, torque T in N·m (> 0 motoring, < 0 generating), electric
     generating (T <= 0): P_m = T * w * eta(n, T)        (paper: T n eta / 9550 in kW)
     with w = n * pi / 30 rad/s (9550 ~ 60000/(2 pi) = 9549.3).
 
-Torque limits (Eq. 7), our reading of Table I (see PAPER_NOTES §1): peak torque 650 N·m in both
+Torque limits (Eq. 7), our reading of Table I (its motor "150" as a peak power in kW): peak torque 650 N·m in both
 quadrants up to the base speed n_b = P_max / T_max = 150 kW / 650 N·m = 2204 rpm, constant power 150 kW
 above it, zero above the maximum speed ``n_max_rpm``. Table I's 2600 rpm is the nominal maximum; the map and
 the limits extend to ``n_max_rpm`` (config, 3000 rpm) so that a transient overspeed reachable through the

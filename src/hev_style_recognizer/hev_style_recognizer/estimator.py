@@ -1,7 +1,6 @@
 """Driving-style recogniser: per-feature Gaussian KDE + Bayes + entropy weights (paper Section III).
 
-Pure Python/NumPy core (no ROS, no I/O).  Paper: Yang et al., IEEE TVT 2018, Eq. 15-26, Table II;
-the clean restatement is /work/shared/PAPER_NOTES.md section 2.
+Pure Python/NumPy core (no ROS, no I/O).  Paper: Yang et al., IEEE TVT 2018, Section III: Eq. 15-26, Table II.
 
 Conventions (documented once, used everywhere in this package)
 -------------------------------------------------------------
@@ -618,7 +617,8 @@ class StyleRecognizer:
 # the entropy-weight equations as standalone functions (unit-testable on their own)
 # --------------------------------------------------------------------------------------------------------------
 def posterior_errors(post, prior: float) -> np.ndarray:
-    """Eq. 23 with magnitude: e = min{1, |p(X_m) - p(X_m|x_j)| / p(X_m)} (PAPER_NOTES s2: without |.| e<0)."""
+    """Eq. 23 with magnitude: e = min{1, |p(X_m) - p(X_m|x_j)| / p(X_m)} (with the signed error of the
+    extraction, e < 0 and the entropy of Eq. 21 is undefined)."""
     post = np.asarray(post, dtype=float)
     return np.minimum(1.0, np.abs(prior - post) / prior)
 

@@ -34,7 +34,7 @@ VERSION = 1
 _CLASS_NAMES = ('moderate', 'aggressive')   # index = label (0 = moderate, 1 = aggressive)
 
 
-try:  # one exception family for every user-facing configuration mistake (PLAN.md)
+try:  # one exception family for every user-facing configuration mistake (hev_powertrain.errors)
     from hev_powertrain.errors import ConfigError as _Base
 except ImportError:  # pragma: no cover - hev_powertrain not installed
     _Base = ValueError

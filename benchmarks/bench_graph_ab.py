@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_graph_ab.py [--t-end 300] [--reps 2] [--record] [--only cdr|msg]
 
 Runs the three-process graph (plus the recorder with --record) as hev-run does, alternating the two publishing
-paths (environment HEV_CDR_PUBLISH=1 / 0, see hev_msgs_py.cdr_write) so that a change in the machine's load
+paths (node parameter ``publish_cdr`` true / false, see hev_node_base and hev_msgs_py.cdr_write) so that a change in the machine's load
 hits both about equally, and prints per run: wall time of the stepping (from plant_sim's log), real-time factor,
 us per step, the 1-minute load average before and after the run, the CPU seconds the graph's processes used (the
 children's rusage, start-up included) and each process's CPU per step while stepping (/proc/<pid>/stat sampled at
@@ -39,12 +39,14 @@ def one_run(t_end: float, record: bool, cdr: bool) -> dict:
     from hev_experiments.graph import GraphRun
     from hev_experiments.offline import RunSpec
     from hev_experiments.run import graph_nodes
-    os.environ['HEV_CDR_PUBLISH'] = '1' if cdr else '0'
     spec = RunSpec(driver='moderate-3', strategy='aecms_style', t_end=t_end)
     load = os.getloadavg()[0]
     ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     with tempfile.TemporaryDirectory() as tmp:
         nodes = graph_nodes(spec, Path(tmp) / 'bag', record=record)
+        for n in nodes:
+            if '--ros-args' in n.args:                # the three graph nodes (the recorder publishes nothing)
+                n.args += ['-p', f'publish_cdr:={"true" if cdr else "false"}']
         # domain ids 150-229 are the graph benchmarks' (run_all.py); this one takes 230-231 (<= 232 for UDP ports)
         snaps = []          # (sim time, {node: CPU s}) at each progress line of the plant (every 10 s of sim time)
 

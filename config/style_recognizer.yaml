@@ -13,7 +13,7 @@
     idle_speed_mps: 0.5
     # Comma-separated feature list; '' = the model's own (a list must equal the model's features, in order).
     # The shipped model uses throttle,accel,log_pedal_rate: 97.6 % moderate / 86.6 % aggressive seconds on the five
-    # held-out drivers; the paper's throttle,accel alone give 97.3 / 82.4 % (why: hev_style_recognizer/tools.py
+    # held-out drivers; the paper's throttle,accel alone give 97.3 / 82.4 % (why: hev_experiments/style_tools.py
     # docstring and README). A model trained with --features throttle,accel runs with this node unchanged.
     features: ''
     # 'stamp': period boundaries from the message stamps (simulation time; deterministic in lockstep, default).

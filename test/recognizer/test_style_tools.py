@@ -130,7 +130,7 @@ def test_eval_errors_are_one_line_exit_2(tmp_path, csvs, capsys):
 
 
 def test_shipped_model_regenerates_bit_identically(tmp_path):
-    """The documented command (tools.py docstring / README): hev-style-train --driver 'train-*' -o ..."""
+    """The documented command (hev_experiments.style_tools docstring / README): hev-style-train --driver 'train-*' -o ..."""
     out = tmp_path / 'style_model.json'
     assert train_main(['-q', '--driver', 'train-*', '-o', str(out)]) == 0
     assert out.read_bytes() == SHIPPED_MODEL.read_bytes()

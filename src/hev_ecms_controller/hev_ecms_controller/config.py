@@ -9,7 +9,7 @@ rows); ``load_params`` reads the same params file for the offline path and accep
 """
 import dataclasses
 
-from hev_node_base.params import base_param_names
+from hev_node_base.params import TIME_MODE, base_param_names
 from hev_powertrain import params as P
 from hev_powertrain.errors import ConfigError
 
@@ -20,14 +20,11 @@ class EcmsConfigError(ConfigError):
     """A mistake in the controller's params: "<file>: key '<key>': got <value>, expected <what>"."""
 
 
-TIME_MODES = ('lockstep', 'realtime')
-
 #: the node's own parameters (the core's are EcmsParams' fields)
 NODE_PARAMS = (
     P.Param('vehicle_config', '', P.string("a path string ('' = config/vehicles/city_bus_18t.yaml)"),
             "vehicle YAML; '' = config/vehicles/city_bus_18t.yaml"),
-    P.Param('time_mode', 'lockstep', P.choice(TIME_MODES),
-            'lockstep (sim time, deterministic) | realtime (wall clock + watchdog)'),
+    TIME_MODE,
     P.Param('style_sync', True, P.boolean(),
             "lockstep: wait for the style estimate of each finished period before going on"),
     P.Param('style_timeout_s', 5.0, P.number(0.0, 3600.0, lo_open=True, unit='s'),

@@ -221,7 +221,7 @@ class GraphRun:
 
     def drain(self, timeout: float = 30.0):
         """After a successful run: stop the publishers first (each waits until its samples are acknowledged by
-        every subscriber, see hev_msgs_py.node_utils.run_node), then the draining nodes (the recorder), so the
+        every subscriber, see hev_node_base.node.run_node), then the draining nodes (the recorder), so the
         recorder has every message when it closes the bag."""
         for group in ([n for n in self.nodes if not n.drains], [n for n in self.nodes if n.drains]):
             for n in group:
@@ -232,8 +232,8 @@ class GraphRun:
 
     def stop(self):
         """Tear down what still runs (after a failure or Ctrl-C; after a normal end ``drain`` already stopped all):
-        SIGTERM the publishers (each waits at most 1 s for acknowledgements, see node_utils.run_node), then SIGINT
-        the draining nodes (the recorder finalises its bag), each group with a deadline, SIGKILL what overstays.
+        SIGTERM the publishers (each waits at most 1 s for acknowledgements, see hev_node_base.node.run_node), then
+        SIGINT the draining nodes (the recorder finalises its bag), each group with a deadline, SIGKILL what overstays.
         Never leaves a process."""
         for group, sig in (([n for n in self.nodes if not n.drains], signal.SIGTERM),
                            ([n for n in self.nodes if n.drains], signal.SIGINT)):

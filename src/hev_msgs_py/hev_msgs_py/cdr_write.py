@@ -427,16 +427,3 @@ def writer(topic: str):
     none."""
     cls = WRITERS.get(topic)
     return cls() if cls is not None else None
-
-
-def plant_writers() -> dict:
-    """topic -> writer for everything plant_sim publishes per step (write() takes the Observation's record;
-    /clock's takes the stamp)."""
-    return {T.PEDAL: PedalWriter(), T.ODOM: OdomWriter(), T.BATTERY: BatteryWriter(),
-            T.POWERTRAIN: PowertrainWriter(), T.ACCEL: AccelWriter(), T.PLANT_DIAGNOSTICS: DiagnosticsWriter(),
-            T.CLOCK: ClockWriter()}
-
-
-def controller_writers() -> dict:
-    """topic -> writer for everything ecms_controller publishes per step."""
-    return {T.TORQUE_CMD: CommandWriter(), T.EQUIVALENCE_FACTOR: Float64Writer(), T.MODE: UInt8Writer()}

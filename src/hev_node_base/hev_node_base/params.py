@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from hev_powertrain.params import Param, boolean, choice, string
 
-__all__ = ['BASE_PARAMS', 'EXECUTORS', 'RCLPY_PARAMS', 'base_param_names']
+__all__ = ['BASE_PARAMS', 'EXECUTORS', 'RCLPY_PARAMS', 'TIME_MODE', 'TIME_MODES', 'base_param_names']
 
 #: executors a node can spin in. 'events' = rclpy.experimental.EventsExecutor: its C++ event queue costs ~40 % less
 #: per message than the wait-set executor (measured 362 vs 545 us for a two-process publish->reply round trip
@@ -28,8 +28,15 @@ BASE_PARAMS = (
           '(SingleThreadedExecutor)'),
 )
 
+#: how a lockstep-capable node (plant, controller) runs: 'lockstep' (sim time: each step waits for its answer, so a
+#: run is deterministic) or 'realtime' (wall clock, with watchdogs)
+TIME_MODES = ('lockstep', 'realtime')
+#: the row of the plant's and the controller's tables (the graph runs both in the same mode)
+TIME_MODE = Param('time_mode', 'lockstep', choice(TIME_MODES),
+                  'lockstep (sim time, deterministic) | realtime (wall clock + watchdog)')
+
 #: parameters rclpy itself declares on every node (a params file may set them)
-RCLPY_PARAMS = ('use_sim_time',)
+RCLPY_PARAMS = ('use_sim_time', 'start_type_description_service')
 
 
 def base_param_names() -> tuple[str, ...]:

@@ -2,8 +2,9 @@
 
 Pure-Python core (no rclpy): :mod:`.cycle` (drive cycles), :mod:`.plant` (vehicle step),
 :mod:`.driver` / :mod:`.drivers` (lead vehicle, car-following driver, config/drivers.yaml),
-:mod:`.controllers` (engine-only reference controller), :mod:`.sim` (offline closed loop).
-The ROS wrapper lives in ``node.py``.
+:mod:`.controllers` (engine-only reference controller), :mod:`.sim` (offline closed loop),
+:mod:`.loop` (PlantLoop: the plant side of a run in the contract's records), :mod:`.params` (the node's
+parameter table). The ROS wrapper lives in ``node.py``.
 """
 from .cycle import Cycle, CycleError, load_cycle
 from .driver import AGGRESSIVE, MODERATE, Driver, DriverOutput, DriverStyle

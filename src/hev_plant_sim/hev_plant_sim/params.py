@@ -7,11 +7,11 @@ of the vehicle the node loads (``check_soc0``).
 """
 from __future__ import annotations
 
+from hev_node_base.params import TIME_MODE
 from hev_powertrain import params as P
 
-__all__ = ['PARAMS', 'TIME_MODES', 'check_soc0', 'make_driver']
+__all__ = ['PARAMS', 'check_soc0', 'make_driver']
 
-TIME_MODES = ('lockstep', 'realtime')
 _PATH = "a path string ('' = the default)"
 _T_END = 'a finite number of seconds > 0, or < 0 for the whole cycle'
 
@@ -37,7 +37,7 @@ PARAMS = (
     P.Param('dt', 0.02, P.number(1e-4, 1.0, unit='s'), 'plant step [s] (50 Hz, as the paper samples its drivers)'),
     P.Param('soc0', 0.6, P.number(0.0, 1.0, what='a number in the battery operating window of the vehicle'),
             'initial SoC (paper: SoC_ref = 0.6)'),
-    P.Param('time_mode', 'lockstep', P.choice(TIME_MODES), 'lockstep | realtime'),
+    TIME_MODE,
     P.Param('t_end', -1.0, _t_end, 'stop after this sim time [s]; < 0 = the whole cycle'),
     P.Param('command_timeout_s', 15.0, P.number(0.0, 86400.0, lo_open=True, unit='s'),
             'lockstep: wall time without a command before the run fails'),

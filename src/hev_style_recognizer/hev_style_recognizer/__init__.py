@@ -1,9 +1,10 @@
 """Driving-style recogniser (KDE + Bayes + entropy weights) and its node.
 
 Core (pure Python, no ROS): :mod:`.estimator` (StyleRecognizer), :mod:`.model_io` (JSON persistence),
-:mod:`.report` (Table II printout), :mod:`.tracker` (StyleTracker: samples -> per-period levels, Eq. 25).
-Tools (hev-style-train / hev-style-eval): :mod:`.tools`; ROS node: :mod:`.node`.  Labels: 1 = aggressive,
-0 = moderate.
+:mod:`.report` (Table II printout), :mod:`.tracker` (StyleTracker: samples -> per-period levels, Eq. 25),
+:mod:`.dataset` (recordings, training samples, per-period scoring); ROS node: :mod:`.node` (parameters:
+:mod:`.params`).  The command lines hev-style-train / hev-style-eval are ``hev_experiments.style_tools``.
+Labels: 1 = aggressive, 0 = moderate.
 """
 from .estimator import (CLASSES, IDLE_LEVEL, LABEL_AGGRESSIVE, LABEL_MODERATE, LEVELS, NotFittedError,
                         StyleRecognizer, entropy_weights, error_entropy, kde_exact, posterior_errors,

@@ -9,8 +9,9 @@ Options: ``--ros-domain-id N`` (the first domain id to use, instead of one deriv
 another ROS graph on the same machine) and ``--ecms-vehicle synthetic`` (the controller tests of test/ecms on a
 synthetic vehicle instead of the shipped one, see test/ecms/conftest.py).
 
-Tiers (markers, see pytest.ini): ``slow`` (>= ~20 s), ``graph`` (nodes exchanging messages over DDS),
-``process`` (starts the project's programs as child processes). The fast tier, for the edit-test loop:
+Tiers (markers, see pytest.ini): ``slow`` (>= ~10 s; marked on the test or its module), ``graph`` (nodes
+exchanging messages over DDS) and ``process`` (starts the project's programs as child processes): these two are set
+here for every test that takes the fixture of its kind (``ros``/``ros_context`` and ``procs``/``domain_id``). The fast tier, for the edit-test loop:
 ``.venv/bin/python -m pytest -m "not slow and not graph and not process"``; the full suite (``make test``, CI)
 runs everything.
 """
@@ -40,6 +41,18 @@ def pytest_configure(config):
     if first is not None:
         global _DOMAIN_IDS
         _DOMAIN_IDS = itertools.count(first - 10)
+
+
+#: a test that takes one of these fixtures is in the tier of its marker (set here, so no such test can miss it)
+_TIER_FIXTURES = {'graph': {'ros', 'ros_context', 'session_domain_id'}, 'process': {'procs', 'domain_id'}}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        used = set(getattr(item, 'fixturenames', ()))
+        for marker, fixtures in _TIER_FIXTURES.items():
+            if used & fixtures:
+                item.add_marker(marker)
 
 
 def _next_domain_id() -> int:

@@ -47,6 +47,8 @@ def test_every_package_is_a_format3_ament_python_package():
 
 @pytest.mark.skipif(shutil.which('colcon', path=os.path.dirname(sys.executable)) is None,
                     reason='colcon not installed in this environment')
+@pytest.mark.slow
+@pytest.mark.process
 def test_colcon_build_installs_ros2_run_layout(tmp_path):
     colcon = shutil.which('colcon', path=os.path.dirname(sys.executable))
     # build from a copy so the test never writes build artefacts into the source tree
@@ -80,6 +82,8 @@ def test_colcon_build_installs_ros2_run_layout(tmp_path):
 
 @pytest.mark.skipif(shutil.which('colcon', path=os.path.dirname(sys.executable)) is None,
                     reason='colcon not installed in this environment')
+@pytest.mark.slow
+@pytest.mark.process
 def test_each_package_builds_alone(tmp_path):
     """No package needs another one's sources to build: each is built on its own (``--base-paths src/<pkg>``) into
     its own install tree, with its console scripts and data files."""

@@ -76,7 +76,6 @@ def test_every_row_of_every_table_accepts_its_default():
             assert p.read_only and p.description, (node, p.name)
 
 
-@pytest.mark.graph
 def test_each_node_declares_its_table_and_nothing_else(ros):
     from hev_ecms_controller.node import EcmsControllerNode
     from hev_plant_sim.node import PlantSimNode

@@ -31,6 +31,8 @@ from hev_msgs_py import convert as C
 from hev_msgs_py import topics as T
 from hev_msgs_py.data import BatterySample, PedalSample
 
+pytestmark = pytest.mark.slow
+
 # 18 s stop-go cycle with a standstill tail to 22 s: the original run stops at t_end = 18 s, so a replay on the
 # same cycle without t_end is capped by the trace (not by the cycle)
 CYCLE_CSV = """time_s,speed_kmh

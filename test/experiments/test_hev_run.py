@@ -13,6 +13,8 @@ from hev_experiments.metrics import EvaluationConstants, compute_metrics
 from hev_experiments.offline import RunSpec, run_offline
 from hev_experiments.run import nominal_voltage
 
+pytestmark = [pytest.mark.slow, pytest.mark.process]
+
 BIN = Path(sys.executable).parent
 T_END = 60.0          # the CCBC's first 30 s are standstill: 60 s includes a launch and a stop
 

@@ -33,6 +33,7 @@ def _csv(path):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_tiny_sweep_writes_tables_report_figures(tiny1):
     for name in ('metrics.json', 'report.md', 'table_iii.csv', 'table_iv.csv', 'table_v.csv', 'gap_to_dp.csv',
                  'benchmarks.csv', 'fig12_ecms_soc_fuel.png', 'xi_per_driver.png', 'gap_to_dp.png',
@@ -66,6 +67,7 @@ def test_tiny_sweep_writes_tables_report_figures(tiny1):
     assert all(v in (S.REPRODUCED, S.PARTLY, S.NOT, S.NA) for v in verdicts.values())
 
 
+@pytest.mark.slow
 def test_dp_results_and_equal_soc_bound(tiny1):
     doc = json.loads((tiny1 / 'metrics.json').read_text())
     for d in ('moderate-1', 'aggressive-1'):
@@ -129,6 +131,7 @@ def test_frontier_value_equals_a_dp_held_to_that_final_soc():
     assert out['status'].startswith('extrapolated') and out['fuel_dp_g'] == pytest.approx(front[1][1] + front[1][2] * 0.01)
 
 
+@pytest.mark.slow
 def test_jobs_do_not_change_the_numbers(tiny1, tmp_path):
     out2 = _run(tmp_path, 2)
     a = S.strip_timing(json.loads((tiny1 / 'metrics.json').read_text()))

@@ -11,7 +11,11 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from hev_powertrain.paths import config_path
+
+pytestmark = pytest.mark.slow
 
 T_END = 40.0
 N_STEPS = int(T_END / 0.02)

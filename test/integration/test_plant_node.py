@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from rclpy.node import Node
 
 from hev_msgs_py import convert as C
@@ -18,6 +19,8 @@ from hev_plant_sim.node import PlantSimNode
 from hev_powertrain.config import load_vehicle
 
 from integration_helpers import Monitor, overrides, run_plant, stamps, wait_matched
+
+pytestmark = pytest.mark.slow
 
 T_END = 60.0                      # s: 30 s standstill + 30 s of driving (the cycle's first acceleration)
 DT_NS = 20_000_000

@@ -4,6 +4,8 @@ stamps 1 s, 2 s, ... 60 s), the 30 idle seconds at the start give level 0, and t
 equal those of the core StyleTracker fed with the pedal/accel/odom messages a subscriber received."""
 from __future__ import annotations
 
+import pytest
+
 from hev_ecms_controller.node import EcmsControllerNode
 from hev_msgs_py import topics as T
 from hev_plant_sim.node import PlantSimNode
@@ -13,6 +15,8 @@ from hev_style_recognizer.node import StyleRecognizerNode
 from hev_style_recognizer.tracker import StyleTracker
 
 from integration_helpers import Monitor, overrides, run_plant, stamps, wait_matched
+
+pytestmark = pytest.mark.slow
 
 T_END = 60                        # s: 30 s standstill, then the cycle's first stop-and-go
 S = 1_000_000_000

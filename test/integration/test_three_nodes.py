@@ -29,6 +29,8 @@ from hev_style_recognizer.node import StyleRecognizerNode
 
 from integration_helpers import LockstepGraph, Monitor, overrides, stamps
 
+pytestmark = pytest.mark.slow
+
 T_END = 120.0
 DT_NS = 20_000_000
 N_STEPS = int(T_END / 0.02)

@@ -13,6 +13,8 @@ from hev_plant_sim.cycle import load_cycle
 from hev_plant_sim.drivers import load_driver
 from hev_plant_sim.sim import run_offline
 
+pytestmark = pytest.mark.slow
+
 # shipped drivers -> aggressive share of moving time (config/drivers.yaml; the paper's five drivers:
 # 87.01 / 72.37 / 66.59 % moderate, 73.05 / 61.65 % aggressive; pure-style training drivers)
 AGGRESSIVE_SHARE = {

@@ -11,6 +11,8 @@ from hev_plant_sim.drivers import load_driver
 
 from hev_experiments.style_tools import closed_loop_samples, simulate_driver
 
+pytestmark = pytest.mark.slow
+
 MOVING = 0.1   # m/s, the drivers' moving threshold
 DT_NS = 20_000_000
 

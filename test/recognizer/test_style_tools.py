@@ -129,6 +129,7 @@ def test_eval_errors_are_one_line_exit_2(tmp_path, csvs, capsys):
     assert 'period_s' in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_shipped_model_regenerates_bit_identically(tmp_path):
     """The documented command (hev_experiments.style_tools docstring / README): hev-style-train --driver 'train-*' -o ..."""
     out = tmp_path / 'style_model.json'
@@ -136,6 +137,7 @@ def test_shipped_model_regenerates_bit_identically(tmp_path):
     assert out.read_bytes() == SHIPPED_MODEL.read_bytes()
 
 
+@pytest.mark.slow
 def test_accuracy_on_the_held_out_drivers(tmp_path):
     """Figures of issue #4: >= 90 % moderate and >= 85 % aggressive seconds at T = 1 s on the five shipped
     evaluation drivers (never used for training)."""

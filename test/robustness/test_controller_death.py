@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from rcl_interfaces.msg import Log
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -77,6 +78,7 @@ def test_lockstep_plant_fails_cleanly_when_the_controller_is_killed(ros, tmp_pat
     print(f'plant gave up {waited:.2f} s after the kill: {msg}')
 
 
+@pytest.mark.slow
 def test_realtime_plant_applies_the_safe_command_when_the_controller_is_killed(ros, tmp_path):
     proc, log = _start_controller(ros, tmp_path, strategy='ecms', time_mode='realtime')
     logs = _rosout(ros, 'plant_sim')

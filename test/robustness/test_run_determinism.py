@@ -14,9 +14,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from hev_bag_tools.digest import main as digest_main
 from hev_bag_tools.digest import topic_digests
 from hev_msgs_py import topics as T
+
+pytestmark = pytest.mark.slow
 
 BIN = Path(sys.executable).parent
 T_END = 45.0                        # s: 30 s standstill, then a launch, cruise and stop of the CCBC

@@ -20,6 +20,8 @@ import pytest
 
 from hev_bag_tools.bag_reader import BagReader
 
+pytestmark = pytest.mark.slow
+
 BIN = Path(sys.executable).parent
 T_END = 400.0
 LABEL = 'moderate-3_ecms'

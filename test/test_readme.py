@@ -24,3 +24,12 @@ def test_two_setup_commands_and_ci_use_them():
 def test_no_unfilled_placeholders():
     for word in ('RECORD_REPLAY', 'SWEEP_RESULTS', 'RECOGNISER', 'PERFORMANCE', 'CHOICES', 'LIMITATIONS', 'TODO'):
         assert re.search(rf'^{word}$', README, re.M) is None, word
+
+
+def test_test_tiers_are_documented_and_make_test_runs_everything():
+    fast = '.venv/bin/python -m pytest -m "not slow and not graph and not process"'
+    assert fast in README and fast in (ROOT / 'pytest.ini').read_text()
+    assert re.search(r'^test: .*\n\t\$\(PY\) -m pytest \$\(ARGS\)$', (ROOT / 'Makefile').read_text(), re.M)
+    ini = (ROOT / 'pytest.ini').read_text()
+    for marker in ('slow', 'graph', 'process'):
+        assert re.search(rf'^    {marker}: ', ini, re.M), marker

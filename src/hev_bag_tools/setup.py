@@ -25,6 +25,7 @@ setup(
             'hev_bag_play = hev_bag_tools.play:main',
             'hev-bag-export = hev_bag_tools.export:main',
             'hev-bag-digest = hev_bag_tools.digest:main',
+            'hev-bag-reindex = hev_bag_tools.reindex:main',
         ],
     },
 )

@@ -45,6 +45,8 @@ DEFAULT_CHUNK_INTERVAL_NS = 800_000_000
 #: the mcap library's default; at the graph's ~75 kB/s the time boundary closes chunks long before this.
 DEFAULT_CHUNK_SIZE = 1024 * 1024
 _MESSAGE_RECORD_OVERHEAD = 9 + 2 + 4 + 8 + 8  # opcode+length, channel id, sequence, log_time, publish_time
+#: MCAP times are uint64 nanoseconds (the file format); a time outside [0, 2**64) cannot be written.
+TIME_LIMIT_NS = 1 << 64
 
 
 def _version(pkg: str) -> str:
@@ -106,6 +108,49 @@ def _is_bag_dir(path: Path) -> bool:
         return False
     return all(e.is_file() and (e.name == 'metadata.yaml' or e.suffix in ('.mcap', '.db3', '.zstd'))
                for e in entries)
+
+
+def bagfile_information(topics, files, custom_data=None, ros_distro: str = ROS_DISTRO) -> dict:
+    """rosbag2's ``rosbag2_bagfile_information`` (metadata version 9) — for metadata.yaml and the ``rosbag2``
+    metadata record. ``topics``: (TopicInfo, message count) pairs; ``files``: (relative path, first log time or
+    None, last log time or None, message count) per storage file."""
+    starts = [f[1] for f in files if f[1] is not None]
+    ends = [f[2] for f in files if f[2] is not None]
+    start = min(starts) if starts else 0
+    duration = (max(ends) - start) if starts else 0
+
+    def span(t0, t1):
+        return ({'nanoseconds_since_epoch': t0 if t0 is not None else 0},
+                {'nanoseconds': (t1 - t0) if t0 is not None else 0})
+    file_entries = []
+    for path, t0, t1, n in files:
+        s, d = span(t0, t1)
+        file_entries.append({'path': path, 'starting_time': s, 'duration': d, 'message_count': int(n)})
+    return {
+        'version': METADATA_VERSION,
+        'storage_identifier': 'mcap',
+        'duration': {'nanoseconds': duration},
+        'starting_time': {'nanoseconds_since_epoch': start},
+        'message_count': sum(int(f[3]) for f in files),
+        'topics_with_message_count': [{'topic_metadata': t.topic_metadata(), 'message_count': int(n)}
+                                      for t, n in topics],
+        'compression_format': '',
+        'compression_mode': '',
+        'relative_file_paths': [f[0] for f in files],
+        'files': file_entries,
+        'custom_data': {str(k): str(v) for k, v in sorted((custom_data or {}).items())} or None,
+        'ros_distro': ros_distro,
+    }
+
+
+def write_metadata_yaml(bag_dir, info: dict) -> Path:
+    """Write ``<bag_dir>/metadata.yaml`` atomically (a temporary file renamed over it)."""
+    bag_dir = Path(bag_dir)
+    tmp = bag_dir / 'metadata.yaml.tmp'
+    tmp.write_text(yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False,
+                                  default_flow_style=False), encoding='utf-8')
+    os.replace(tmp, bag_dir / 'metadata.yaml')
+    return bag_dir / 'metadata.yaml'
 
 
 @dataclass
@@ -216,10 +261,23 @@ class BagWriter:
 
     def write_channel(self, channel_id: int, data: bytes, log_time_ns: int,
                       publish_time_ns: int | None = None) -> None:
-        """``write`` by channel id (the recorder's hot path: no topic lookup)."""
+        """``write`` by channel id (the recorder's hot path: no topic lookup).
+
+        Everything is checked before the first byte goes into the chunk (the mcap library would otherwise leave a
+        half-written record behind when ``struct.pack`` fails on a negative time): a BagError here leaves the bag
+        as it was."""
         if self.closed:
             raise BagError(f'{self.path}: write after close')
-        ch = self._by_id[channel_id]
+        ch = self._by_id.get(channel_id)
+        if ch is None:
+            raise UnknownTopicError(f'{self.path}: no channel id {channel_id!r}; added: '
+                                    f'{", ".join(f"{c.id} ({c.info.name})" for c in self._by_id.values()) or "none"}')
+        if publish_time_ns is None:
+            publish_time_ns = log_time_ns
+        if not (0 <= log_time_ns < TIME_LIMIT_NS and 0 <= publish_time_ns < TIME_LIMIT_NS):
+            raise BagError(f'{self.path}: {ch.info.name}: log time {log_time_ns!r} / publish time '
+                           f'{publish_time_ns!r} ns, expected integers in [0, 2**64) (MCAP uint64 nanoseconds)')
+        self._mcap.add_message(channel_id, log_time_ns, data, publish_time_ns, ch.sequence + 1)
         ch.count += 1
         ch.sequence += 1
         st = self._stats
@@ -228,8 +286,6 @@ class BagWriter:
         if st.end is None or log_time_ns > st.end:
             st.end = log_time_ns
         st.count += 1
-        self._mcap.add_message(channel_id, log_time_ns, data,
-                               log_time_ns if publish_time_ns is None else publish_time_ns, ch.sequence)
         if self._chunk_t0 is None:
             self._chunk_t0 = log_time_ns
         self._chunk_bytes += len(data) + _MESSAGE_RECORD_OVERHEAD
@@ -255,25 +311,9 @@ class BagWriter:
     # --- metadata -----------------------------------------------------------------------------------------
     def _info(self) -> dict:
         st = self._stats
-        start = st.start if st.start is not None else 0
-        duration = (st.end - st.start) if st.start is not None else 0
-        topics = [{'topic_metadata': c.info.topic_metadata(), 'message_count': c.count}
-                  for c in self._channels.values()]
-        return {
-            'version': METADATA_VERSION,
-            'storage_identifier': 'mcap',
-            'duration': {'nanoseconds': duration},
-            'starting_time': {'nanoseconds_since_epoch': start},
-            'message_count': st.count,
-            'topics_with_message_count': topics,
-            'compression_format': '',
-            'compression_mode': '',
-            'relative_file_paths': [self.file_name],
-            'files': [{'path': self.file_name, 'starting_time': {'nanoseconds_since_epoch': start},
-                       'duration': {'nanoseconds': duration}, 'message_count': st.count}],
-            'custom_data': {str(k): str(v) for k, v in sorted(self.custom_data.items())} or None,
-            'ros_distro': self.ros_distro,
-        }
+        return bagfile_information(
+            [(c.info, c.count) for c in self._channels.values()],
+            [(self.file_name, st.start, st.end, st.count)], self.custom_data, self.ros_distro)
 
     def _serialized_metadata(self) -> str:
         return yaml.safe_dump(self._info(), sort_keys=False, default_flow_style=False)
@@ -289,10 +329,7 @@ class BagWriter:
             self._mcap.finish()
         finally:
             self._stream.close()
-        tmp = self.path / 'metadata.yaml.tmp'
-        tmp.write_text(yaml.safe_dump({'rosbag2_bagfile_information': self._info()}, sort_keys=False,
-                                      default_flow_style=False), encoding='utf-8')
-        os.replace(tmp, self.path / 'metadata.yaml')
+        write_metadata_yaml(self.path, self._info())
 
     def __enter__(self) -> 'BagWriter':
         return self

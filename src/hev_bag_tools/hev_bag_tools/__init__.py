@@ -9,8 +9,8 @@
 """
 from .bag_reader import BagMessage, BagReader
 from .bag_writer import BagWriter, TopicInfo
-from .errors import (BagError, BagExistsError, BagReadError, MessageDefinitionError, TopicTypeError,
+from .errors import (BagDecodeError, BagError, BagExistsError, BagReadError, MessageDefinitionError, TopicTypeError,
                      TruncatedBagError, UnknownTopicError, UnknownTypeError)
 
-__all__ = ['BagMessage', 'BagReader', 'BagWriter', 'TopicInfo', 'BagError', 'BagExistsError', 'BagReadError',
+__all__ = ['BagMessage', 'BagReader', 'BagWriter', 'TopicInfo', 'BagDecodeError', 'BagError', 'BagExistsError', 'BagReadError',
            'MessageDefinitionError', 'TopicTypeError', 'TruncatedBagError', 'UnknownTopicError', 'UnknownTypeError']

@@ -36,7 +36,8 @@ from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from .bag_writer import TopicInfo
-from .errors import BagReadError, TopicTypeError, TruncatedBagError, UnknownTopicError, UnknownTypeError
+from .errors import (BagDecodeError, BagReadError, TopicTypeError, TruncatedBagError, UnknownTopicError,
+                     UnknownTypeError)
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 
@@ -71,11 +72,14 @@ class _Scan:
     rosbag2_metadata: dict | None
 
 
-def _channel_info(ch: Channel, schemas: dict) -> TopicInfo:
+def _channel_info(ch: Channel, schemas: dict, f=None) -> TopicInfo:
     schema = schemas.get(ch.schema_id)
     type_name = schema.name if schema is not None else ''
-    return TopicInfo(ch.topic, type_name, parse_qos_profiles(ch.metadata.get('offered_qos_profiles')),
-                     ch.metadata.get('topic_type_hash', ''), ch.message_encoding or 'cdr')
+    try:
+        qos = parse_qos_profiles(ch.metadata.get('offered_qos_profiles'))
+    except BagReadError as exc:
+        raise BagReadError(f'{f}: channel {ch.topic!r}: {exc}') from None
+    return TopicInfo(ch.topic, type_name, qos, ch.metadata.get('topic_type_hash', ''), ch.message_encoding or 'cdr')
 
 
 class BagReader:
@@ -88,10 +92,15 @@ class BagReader:
             meta = self.path / 'metadata.yaml'
             if meta.is_file():
                 self.metadata = self._load_metadata(meta)
-                self.files = [self.path / Path(p).name for p in self.metadata.get('relative_file_paths', [])]
+                paths = self.metadata.get('relative_file_paths', [])
+                if not isinstance(paths, list) or not all(isinstance(p, str) and p for p in paths):
+                    raise BagReadError(f'{meta}: relative_file_paths: got {paths!r}, expected a list of file names')
+                self.files = [self.path / Path(p).name for p in paths]
                 missing = [str(f) for f in self.files if not f.is_file()]
                 if missing:
                     raise BagReadError(f'{meta}: listed storage file(s) missing: {", ".join(missing)}')
+                if not self.files:
+                    raise BagReadError(f'{meta}: relative_file_paths is empty; no storage file to read')
                 if self.metadata.get('storage_identifier', 'mcap') != 'mcap':
                     raise BagReadError(f"{meta}: storage_identifier {self.metadata.get('storage_identifier')!r}"
                                        f" is not supported (only 'mcap')")
@@ -129,26 +138,40 @@ class BagReader:
     def _load_metadata(meta: Path) -> dict:
         try:
             doc = yaml.safe_load(meta.read_text(encoding='utf-8'))
+            if not isinstance(doc, dict):
+                raise TypeError(f'the document is a {type(doc).__name__}, not a mapping')
             info = doc['rosbag2_bagfile_information']
             if not isinstance(info, dict):
                 raise TypeError('rosbag2_bagfile_information is not a mapping')
             return info
-        except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
-            raise BagReadError(f'{meta}: not a rosbag2 metadata file ({type(exc).__name__}: {exc})') from None
+        except (OSError, ValueError, yaml.YAMLError, KeyError, TypeError) as exc:   # ValueError: UnicodeDecodeError
+            why = ' '.join(f'{type(exc).__name__}: {exc}'.split())
+            if len(why) > 200:
+                why = why[:200] + '...'
+            raise BagReadError(f'{meta}: not a rosbag2 metadata file ({why}); if the recorder was killed, '
+                               f'move it away and run hev-bag-reindex {meta.parent}') from None
 
     def _topics(self) -> dict[str, TopicInfo]:
         if self.metadata is not None:
             out = {}
-            for i, t in enumerate(self.metadata.get('topics_with_message_count') or []):
+            topics = self.metadata.get('topics_with_message_count') or []
+            if not isinstance(topics, list):
+                raise BagReadError(f'{self.path}/metadata.yaml: topics_with_message_count: got {topics!r:.80}, '
+                                   'expected a list')
+            for i, t in enumerate(topics):
                 try:
                     tm = t['topic_metadata']
+                    if not isinstance(tm['name'], str) or not isinstance(tm['type'], str):
+                        raise TypeError('name and type must be strings')
                     out[tm['name']] = TopicInfo(tm['name'], tm['type'],
                                                 parse_qos_profiles(tm.get('offered_qos_profiles')),
-                                                tm.get('type_description_hash', ''),
-                                                tm.get('serialization_format', 'cdr'))
-                except (KeyError, TypeError) as exc:
-                    raise BagReadError(f'{self.path}/metadata.yaml: topics_with_message_count[{i}] lacks '
-                                       f'{exc}') from None
+                                                str(tm.get('type_description_hash', '')),
+                                                str(tm.get('serialization_format', 'cdr')))
+                except (KeyError, TypeError, AttributeError) as exc:
+                    raise BagReadError(f'{self.path}/metadata.yaml: topics_with_message_count[{i}]: '
+                                       f'{type(exc).__name__}: {exc}') from None
+                except BagReadError as exc:
+                    raise BagReadError(f'{self.path}/metadata.yaml: topics_with_message_count[{i}]: {exc}') from None
             return out
         out = {}
         for f in self.files:
@@ -160,8 +183,10 @@ class BagReader:
             with open(f, 'rb') as fh:
                 summary = SeekingReader(fh).get_summary()
             if summary is not None and summary.channels:
-                return {c.topic: _channel_info(c, summary.schemas) for c in
+                return {c.topic: _channel_info(c, summary.schemas, f) for c in
                         sorted(summary.channels.values(), key=lambda c: c.id)}
+        except BagReadError:
+            raise
         except Exception:  # noqa: BLE001 - a truncated/corrupt file has no usable summary: scan it instead
             pass
         schemas, topics = {}, {}
@@ -169,12 +194,17 @@ class BagReader:
             if isinstance(rec, Schema):
                 schemas[rec.id] = rec
             elif isinstance(rec, Channel) and rec.topic not in topics:
-                topics[rec.topic] = _channel_info(rec, schemas)
+                topics[rec.topic] = _channel_info(rec, schemas, f)
         return topics
 
     @property
     def message_count(self) -> int | None:
-        return None if self.metadata is None else int(self.metadata.get('message_count', 0))
+        if self.metadata is None:
+            return None
+        try:
+            return int(self.metadata.get('message_count', 0))
+        except (TypeError, ValueError):
+            return None
 
     def type_name(self, topic: str) -> str:
         return self.topics[topic].type_name
@@ -311,7 +341,20 @@ class BagReader:
         self.check_types(sel)
         classes = {t: msg_class(self.topics[t].type_name) for t in sel}
         for m in self.messages(sel, raise_on_error=raise_on_error):
-            yield m.topic, deserialize_message(m.data, classes[m.topic]), m.log_time, m.publish_time
+            try:
+                msg = deserialize_message(m.data, classes[m.topic])
+            except Exception as exc:  # noqa: BLE001 - rclpy raises RMWError (not a ValueError) on bad bytes
+                raise self.decode_error(m, exc) from None
+            yield m.topic, msg, m.log_time, m.publish_time
+
+    def decode_error(self, m: BagMessage, exc: BaseException) -> BagDecodeError:
+        """The one-line error for a message ``m`` that cannot be decoded: file, topic, type, time, reason."""
+        why = ' '.join(str(exc).split())
+        if len(why) > 160:
+            why = why[:160] + '...'
+        return BagDecodeError(f'{self.path}: topic {m.topic}: a message ({len(m.data)} bytes, log time '
+                              f'{m.log_time} ns, message #{self.messages_read} of the bag) is not a valid '
+                              f'{m.type_name} ({type(exc).__name__}: {why})')
 
     def decode_messages(self, topics: Iterable[str] | None = None, *, raise_on_error: bool = True):
         """Like ``read_messages`` but without rclpy: (topic, decoded object, log_time, publish_time).
@@ -334,7 +377,11 @@ class BagReader:
             schema = _Schema(id=i + 1, name=ty, encoding='ros2msg', data=msgdefs.schema_text(ty).encode('utf-8'))
             decoders[t] = factory.decoder_for('cdr', schema)
         for m in self.messages(sel, raise_on_error=raise_on_error):
-            yield m.topic, decoders[m.topic](m.data), m.log_time, m.publish_time
+            try:
+                obj = decoders[m.topic](m.data)
+            except Exception as exc:  # noqa: BLE001 - the decoder raises struct/Index/Value/Unicode errors
+                raise self.decode_error(m, exc) from None
+            yield m.topic, obj, m.log_time, m.publish_time
 
     def metadata_records(self) -> list[dict]:
         """Every ``rosbag2`` metadata record's parsed ``serialized_metadata`` (file order; last = final)."""
@@ -342,7 +389,11 @@ class BagReader:
         for f in self.files:
             for rec in _flat(f):
                 if isinstance(rec, Metadata) and rec.name == 'rosbag2':
-                    out.append(yaml.safe_load(rec.metadata.get('serialized_metadata', '')) or {})
+                    try:
+                        doc = yaml.safe_load(rec.metadata.get('serialized_metadata', '') or '')
+                    except yaml.YAMLError:
+                        doc = None
+                    out.append(doc if isinstance(doc, dict) else {})
         return out
 
 

@@ -42,3 +42,21 @@ def init_error_message(exc) -> str:
     C source locations ("..., at /project/src/rcl/arguments.c:415")."""
     import re
     return re.sub(r',? at /\S+\.c:\d+', '', ' '.join(str(exc).split())).strip()
+
+
+def input_conflict(output, inputs) -> str | None:
+    """Why writing ``output`` would overwrite or alter one of ``inputs`` (bag directories or files), or None.
+
+    Paths are compared resolved (symbolic links, ``..``, relative paths) and by inode (hard links): ``output``
+    must be none of the inputs, and not inside an input bag directory (a file written there would replace a
+    storage file or turn the bag into a directory that is no bag)."""
+    import os
+    from pathlib import Path
+    out = Path(output).expanduser().resolve()
+    for inp in inputs:
+        ip = Path(inp).expanduser().resolve()
+        if out == ip or (out.exists() and ip.exists() and os.path.samefile(out, ip)):
+            return f'{output} is the input {inp}'
+        if ip.is_dir() and ip in out.parents:
+            return f'{output} is inside the input bag directory {inp}'
+    return None

@@ -41,7 +41,10 @@ def topic_digests(path, topics=None, raw: bool = False) -> dict[str, tuple[int, 
             data = m.data
         else:
             decode, encode = codecs[m.topic]
-            data = encode(decode(m.data))
+            try:
+                data = encode(decode(m.data))
+            except Exception as exc:  # noqa: BLE001 - the mcap_ros2 codec raises struct/Index/Value errors
+                raise reader.decode_error(m, exc) from None
         h = hashes.get(m.topic)
         if h is None:
             h = hashes[m.topic] = hashlib.sha256()

@@ -39,6 +39,10 @@ class BagReadError(BagError):
     """The bag cannot be opened at all (missing file, not an MCAP file, bad metadata.yaml)."""
 
 
+class BagDecodeError(BagReadError):
+    """A message of the bag cannot be decoded as its topic's type (garbage bytes, a foreign writer's bug)."""
+
+
 class TruncatedBagError(BagReadError):
     """The file broke (truncated or corrupt) at ``offset``; ``messages_read`` messages were read before that.
 

@@ -36,6 +36,7 @@ import numpy as np
 from hev_msgs_py import topics as T
 
 from .bag_reader import BagReader
+from .cli_util import input_conflict
 from .errors import BagError
 
 _INT_COLUMNS = {'style_truth', 'gear', 'engine_on', 'plant_mode', 'clipped', 'cmd_engine_on', 'ecms_mode',
@@ -127,8 +128,14 @@ def collect(reader: BagReader, topics=None) -> tuple[list[tuple[int, dict]], obj
     pending: list[tuple[int, dict]] = []   # unstamped values before the first stamp (log-time fallback)
     sim_now = None
     any_stamp = False
-    for topic, msg, log_time, _pub in reader.read_messages(sel, raise_on_error=False):
-        stamp, vals = _rows_of(topic, msg)
+    it = reader.read_messages(sel, raise_on_error=False)
+    for topic, msg, log_time, _pub in it:
+        try:
+            stamp, vals = _rows_of(topic, msg)
+        except (ValueError, IndexError, KeyError, TypeError, AttributeError) as exc:   # e.g. a Joy with one axis
+            from .bag_reader import BagMessage
+            raise reader.decode_error(BagMessage(topic, reader.topics[topic].type_name, b'', log_time, _pub),
+                                      exc) from None
         if stamp is not None:
             any_stamp = True
             sim_now = stamp if sim_now is None else max(sim_now, stamp)
@@ -182,6 +189,27 @@ def main(argv=None) -> int:
     g.add_argument('--no-parquet', action='store_true')
     p.add_argument('--topics', nargs='+', default=None)
     args = p.parse_args(argv)
+    have_arrow = False
+    if not args.no_parquet:
+        try:
+            import pyarrow  # noqa: F401
+            have_arrow = True
+        except ImportError:
+            if args.parquet:
+                print('hev-bag-export: --parquet needs pyarrow (pip install pyarrow)', file=sys.stderr)
+                return 1
+    pq_path = (args.parquet or str(Path(args.output).with_suffix('.parquet'))) if have_arrow else None
+    outputs = [('-o/--output', args.output)] + ([('--parquet', pq_path)] if pq_path else [])
+    for opt, path in outputs:
+        clash = input_conflict(path, [args.bag])
+        if clash:
+            print(f'hev-bag-export: argument {opt}: {clash}; refusing to overwrite an input (write the table '
+                  'outside the bag)', file=sys.stderr)
+            return 2
+    if pq_path and Path(pq_path).expanduser().resolve() == Path(args.output).expanduser().resolve():
+        print(f'hev-bag-export: argument --parquet: {pq_path} is also the CSV output; choose another path '
+              '(or --no-parquet)', file=sys.stderr)
+        return 2
     try:
         reader = BagReader(args.bag, args.topics)
         samples, err = collect(reader, args.topics)
@@ -196,19 +224,14 @@ def main(argv=None) -> int:
               f'a writable file path', file=sys.stderr)
         return 2
     msg = f'hev-bag-export: wrote {len(t_ns)} row(s) x {len(cols)} signal(s) to {args.output}'
-    if not args.no_parquet:
+    if pq_path:
         try:
-            import pyarrow  # noqa: F401
-            have_arrow = True
-        except ImportError:
-            have_arrow = False
-        if have_arrow:
-            pq_path = args.parquet or str(Path(args.output).with_suffix('.parquet'))
             write_parquet(pq_path, t_ns, cols)
-            msg += f' and {pq_path}'
-        elif args.parquet:
-            print('hev-bag-export: --parquet needs pyarrow (pip install pyarrow)', file=sys.stderr)
-            return 1
+        except OSError as exc:
+            print(f'hev-bag-export: argument --parquet: cannot write {pq_path!r} ({exc.strerror or exc})',
+                  file=sys.stderr)
+            return 2
+        msg += f' and {pq_path}'
     print(msg, file=sys.stderr)
     if err is not None:
         print(f'hev-bag-export: {err} (the table holds what was readable)', file=sys.stderr)

@@ -108,12 +108,21 @@ class Player:
         for t in sel:
             info = self.reader.topics[t]
             if info.offered_qos_profiles:
-                qos = qos_from_bag_dict(info.offered_qos_profiles[0])
+                try:
+                    qos = qos_from_bag_dict(info.offered_qos_profiles[0])
+                except Exception as exc:  # noqa: BLE001 - any malformed profile of a foreign bag
+                    raise BagError(f'{self.reader.path}: topic {t}: offered_qos_profiles[0] = '
+                                   f'{info.offered_qos_profiles[0]!r:.100} is not a QoS profile '
+                                   f'({type(exc).__name__}: {exc})') from None
             elif t in T.TOPICS:
                 qos = qos_for(t)
             else:
                 qos = QoSProfile(depth=10)
-            self.publishers[t] = node.create_publisher(msg_class(info.type_name), remap.get(t, t), qos)
+            try:
+                self.publishers[t] = node.create_publisher(msg_class(info.type_name), remap.get(t, t), qos)
+            except Exception as exc:  # noqa: BLE001 - e.g. a foreign bag's topic name that ROS 2 refuses
+                raise BagError(f'{self.reader.path}: topic {t}: cannot publish it as {remap.get(t, t)!r} '
+                               f'({type(exc).__name__}: {" ".join(str(exc).split())[:160]})') from None
         self.clock_pub = None
         if clock:
             from rosgraph_msgs.msg import Clock

@@ -118,9 +118,12 @@ class Recorder:
             if n not in T.TOPICS:
                 raise BagError(f'topic {n!r} is not in the hev_msgs_py contract; known: {", ".join(T.TOPICS)}')
         self.node = node
+        custom = {str(k): str(v) for k, v in (custom_data or {}).items()}
+        # custom data goes into the rosbag2 record written at open too: a killed recorder's bag keeps it
         self.writer = out if isinstance(out, BagWriter) else BagWriter(out, contract_topics(names),
-                                                                      overwrite=overwrite, **writer_kw)
-        self.writer.custom_data.update({str(k): str(v) for k, v in (custom_data or {}).items()})
+                                                                      overwrite=overwrite, custom_data=custom,
+                                                                      **writer_kw)
+        self.writer.custom_data.update(custom)
         self._now = now_ns
         self._log = log if log is not None else (lambda text: node.get_logger().warning(text))
         self.last_message_ns: int | None = None
@@ -349,7 +352,7 @@ def main(argv=None) -> int:
         rec.close()
         counts = ', '.join(f'{t} {rec.writer.message_count(t)}' for t in rec.writer.topics)
         problems = rec.problem_summary()
-        print(f'hev_bag_record: stopped ({stop["why"]}; drained {drained} message(s) in {t_drain:.2f} s); wrote '
+        print(f'hev_bag_record: stopped ({stop["why"]}); drained {drained} message(s) in {t_drain:.2f} s; wrote '
               f'{rec.message_count} message(s) to {rec.writer.path} [{counts}]'
               + (f'; problems: {problems}' if problems else ''), file=sys.stderr, flush=True)
         executor.shutdown()

@@ -83,8 +83,12 @@ def graph_nodes(spec: RunSpec, bag_dir: Path, record: bool = True, nice_recorder
     waiting_plant = 'ecms_controller,style_recognizer' + (',hev_bag_record' if record else '')
     nodes = []
     if record:
-        # drains: stopped after the other nodes have flushed their outputs to it (GraphRun.drain)
-        nodes.append(NodeProcess('hev_bag_record', 'hev_bag_tools', 'hev_bag_record', ['-o', str(bag_dir)],
+        # drains: stopped after the other nodes have flushed their outputs to it (GraphRun.drain); so nothing can
+        # arrive once it is told to stop, and a killed node's publishers (matched until their lease expires) need
+        # no longer wait than the plain quiet period (hev_bag_tools.record.DRAIN_QUIET_MATCHED_S)
+        nodes.append(NodeProcess('hev_bag_record', 'hev_bag_tools', 'hev_bag_record',
+                                 ['-o', str(bag_dir), '--drain-quiet-matched', '0.5',
+                                  '--custom-data', *[f'{k}={v}' for k, v in run_custom_data(spec).items()]],
                                  drains=True, nice=nice_recorder))
     nodes += [
         NodeProcess('ecms_controller', 'hev_ecms_controller', 'ecms_controller', ros_args(
@@ -149,7 +153,7 @@ def run_in_process(spec: RunSpec, out: Path, domain_id: int, progress=None) -> d
             {**params['plant_sim'], 'wait_for_nodes': 'ecms_controller,style_recognizer,hev_bag_record',
              'progress_every_s': 10.0}))
         rec_node = rclpy.create_node('hev_bag_record', context=ctx)
-        rec = Recorder(rec_node, str(bag))
+        rec = Recorder(rec_node, str(bag), custom_data=run_custom_data(spec))
         nodes = [ctrl, recog, plant, rec_node]
         ex = EventsExecutor(context=ctx)
         for n in nodes:
@@ -176,17 +180,75 @@ def run_in_process(spec: RunSpec, out: Path, domain_id: int, progress=None) -> d
     return {'bag': str(bag), 'wall_s': time.monotonic() - t0, 'logs': ''}
 
 
+#: keys of the run description hev-run (and the launch file) store in the bag's custom_data (rosbag2
+#: metadata), so that hev-eval can tell a run that stopped before the end of its cycle from a complete one
+RUN_KEYS = ('hev.driver', 'hev.strategy', 'hev.cycle', 'hev.t_end_s', 'hev.end_s', 'hev.cycle_distance_m')
+
+
+def run_custom_data(spec: RunSpec) -> dict:
+    """The run description for the bag: driver, strategy, cycle, requested t_end, and the sim time and cycle
+    distance at which a complete run ends (the plant stops at min(t_end, cycle duration), see
+    hev_plant_sim.loop.PlantLoop)."""
+    from hev_plant_sim.cycle import load_cycle
+    cycle = load_cycle(spec.cycle)
+    end = cycle.duration if spec.t_end is None or spec.t_end < 0 else min(float(spec.t_end), cycle.duration)
+    return {'hev.driver': spec.driver, 'hev.strategy': spec.strategy, 'hev.cycle': spec.cycle,
+            'hev.t_end_s': repr(float(spec.t_end)), 'hev.end_s': repr(float(end)),
+            'hev.cycle_distance_m': repr(float(cycle.distance_at(end)))}
+
+
+def recorded_run(bag) -> dict:
+    """The run description stored in a bag (metadata.yaml custom_data, or for a bag without it the last
+    ``rosbag2`` metadata record of its file); {} for a bag recorded without one."""
+    from hev_bag_tools.bag_reader import BagReader
+    from hev_bag_tools.errors import BagError
+    try:
+        reader = BagReader(bag)
+        custom = (reader.metadata or {}).get('custom_data')
+        if not isinstance(custom, dict):
+            records = [r for r in reader.metadata_records() if isinstance(r.get('custom_data'), dict)]
+            custom = records[-1]['custom_data'] if records else {}
+    except BagError:
+        return {}
+    return {k: str(v) for k, v in custom.items() if k in RUN_KEYS}
+
+
+def completeness(trace: dict, metrics: dict, run: dict) -> str | None:
+    """Why the run of ``trace`` did not finish its cycle (sim time or distance short of what ``run`` says a
+    complete run reaches), or None (complete, or the bag does not say)."""
+    try:
+        end_s = float(run['hev.end_s'])
+        dist_m = float(run.get('hev.cycle_distance_m', 'nan'))
+    except (KeyError, ValueError):
+        return None
+    t_last = float(trace['t'][-1])
+    if t_last < end_s - 1.5 * float(trace['dt']):        # the plant's last state is stamped at its last step
+        km = metrics.get('distance_km', 0.0)
+        of = f' ({km:.3f} km of {dist_m / 1000.0:.3f} km)' if dist_m == dist_m else ''
+        return (f'the run stopped at sim time {t_last:.2f} s of {end_s:.2f} s{of}: it did not finish its cycle '
+                f'{run.get("hev.cycle", "?")!r}')
+    return None
+
+
 def evaluate_bag(bag: str, spec: RunSpec, allow_partial: bool = False) -> tuple[dict, dict]:
     """(trace, metrics) of a recorded run; ``allow_partial``: a truncated/incomplete bag gives the metrics of what
-    was recorded, flagged ``partial`` (see trace.trace_from_bag)."""
+    was recorded, flagged ``partial`` (see trace.trace_from_bag). A run that stopped before the end of its cycle
+    (sim time short of what the bag's run description says, ``run_custom_data``) is flagged ``partial`` with the
+    reason in any case; ``metrics['completeness_checked']`` says whether the bag had that description."""
     from hev_powertrain.config import load_vehicle
 
     from .metrics import EvaluationConstants, compute_metrics
     from .trace import trace_from_bag
     trace = trace_from_bag(bag, spec.period_s, allow_partial=allow_partial)
     veh = load_vehicle(spec.vehicle_config or None)
-    return trace, compute_metrics(trace, veh.battery.capacity_ah, nominal_voltage(veh),
-                                  EvaluationConstants.load())
+    metrics = compute_metrics(trace, veh.battery.capacity_ah, nominal_voltage(veh), EvaluationConstants.load())
+    run = recorded_run(bag)
+    metrics['completeness_checked'] = 'hev.end_s' in run
+    short = completeness(trace, metrics, run)
+    if short:
+        metrics['partial'] = True
+        metrics['partial_reason'] = '; '.join(r for r in (metrics.get('partial_reason'), short) if r)
+    return trace, metrics
 
 
 def nominal_voltage(vehicle) -> float:

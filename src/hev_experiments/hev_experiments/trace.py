@@ -112,20 +112,26 @@ def trace_from_bag(path, period_s: float = 1.0, allow_partial: bool = False) -> 
             raise BagTraceError(f'{path}: ' + '; '.join(f'{t} has type {ty!r}, expected {expected[t]!r}'
                                                         for t, ty in sorted(wrong.items())) +
                                 ' (the hev_msgs_py topic contract)')
+        undecodable: dict[str, int] = {}
         for m in reader.messages(sel, raise_on_error=not allow_partial):
             topic, raw = m.topic, m.data
-            reader_fn = wanted.get(topic)
-            if reader_fn is not None:
-                rec = reader_fn(raw)
-                per_stamp.setdefault(rec.stamp_ns, {})[topic] = rec
-            elif topic == T.TORQUE_CMD:
-                cmds.append(cdr.command(raw).stamp_ns)
-            elif topic == T.EQUIVALENCE_FACTOR:
-                efs.append(cdr.float64(raw))
-            elif topic == T.MODE:
-                modes.append(cdr.uint8(raw))
-            else:
-                ests.append(C.style_estimate_from_msg(cdr._full(raw, T.spec(topic).type_name)))
+            try:
+                reader_fn = wanted.get(topic)
+                if reader_fn is not None:
+                    rec = reader_fn(raw)
+                    per_stamp.setdefault(rec.stamp_ns, {})[topic] = rec
+                elif topic == T.TORQUE_CMD:
+                    cmds.append(cdr.command(raw).stamp_ns)
+                elif topic == T.EQUIVALENCE_FACTOR:
+                    efs.append(cdr.float64(raw))
+                elif topic == T.MODE:
+                    modes.append(cdr.uint8(raw))
+                else:
+                    ests.append(C.style_estimate_from_msg(cdr._full(raw, T.spec(topic).type_name)))
+            except (ValueError, IndexError, KeyError, TypeError) as exc:   # garbage bytes, a Joy with one axis
+                if not allow_partial:
+                    raise reader.decode_error(m, exc) from None
+                undecodable[topic] = undecodable.get(topic, 0) + 1
     except BagError as exc:
         raise BagTraceError(f'{exc}; to evaluate what was recorded, allow a partial bag (hev-eval --partial)'
                             ) from None
@@ -135,6 +141,9 @@ def trace_from_bag(path, period_s: float = 1.0, allow_partial: bool = False) -> 
     problems = []
     if reader.error is not None:
         problems.append(str(reader.error))
+    if undecodable:
+        problems.append('undecodable messages skipped: ' + ', '.join(f'{n} on {t}' for t, n in
+                                                                       sorted(undecodable.items())))
     incomplete = [s for s in stamps if len(per_stamp[s]) < len(wanted)]
     n_ctl = min(len(cmds), len(efs), len(modes))
     if incomplete:
@@ -142,7 +151,10 @@ def trace_from_bag(path, period_s: float = 1.0, allow_partial: bool = False) -> 
             raise BagTraceError(f'{path}: {len(incomplete)} plant steps lack some of {sorted(wanted)} '
                                 f'(first at t={incomplete[0] / 1e9:.2f} s): the bag is incomplete')
         problems.append(f'{len(incomplete)} plant steps lack some topics (first at t={incomplete[0] / 1e9:.2f} s)')
-        stamps = stamps[:stamps.index(incomplete[0])]
+        # stray stamps before the run's first complete step (e.g. a foreign publisher's) do not cut the prefix
+        first = next((s for s in stamps if len(per_stamp[s]) == len(wanted)), None)
+        later = [s for s in incomplete if first is not None and s > first]
+        stamps = [s for s in stamps if first is not None and s >= first and (not later or s < later[0])]
     if len(efs) != len(cmds) or len(modes) != len(cmds):
         if not allow_partial:
             raise BagTraceError(f'{path}: {len(cmds)} torque commands but {len(efs)} EF and {len(modes)} mode '

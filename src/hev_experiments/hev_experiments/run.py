@@ -65,8 +65,15 @@ def _progress_printer(label: str):
     return show
 
 
-def graph_nodes(spec: RunSpec, bag_dir: Path, record: bool = True, nice_recorder: int = 10, nice_recognizer: int = 5):
-    """The NodeProcess list of one run (recorder, controller, recogniser, plant).
+def graph_nodes(spec: RunSpec, bag_dir: Path, record: bool = True, nice_recorder: int = 10, nice_recognizer: int = 5,
+                time_mode: str | None = None, recorder_stopped_last: bool = True):
+    """The NodeProcess list of one run (recorder, controller, recogniser, plant) — for hev-run and, through
+    hev_experiments.launch_graph, the launch file (one description of the graph's wiring).
+
+    ``time_mode``: passed to plant and controller when given (hev-run runs lockstep, the nodes' default).
+    ``recorder_stopped_last``: the recorder is told to stop only after every other process exited (hev-run);
+    False for ros2 launch, which signals every process at once (the recorder then also waits for publishers
+    that are still matched, see hev_bag_tools.record.DRAIN_QUIET_MATCHED_S).
 
     The lockstep's critical path is plant -> controller -> plant; the recogniser (needed once per period) and the
     recorder (which only has to keep up on average: keep-all queues hold its backlog) run at a lower scheduling
@@ -76,6 +83,9 @@ def graph_nodes(spec: RunSpec, bag_dir: Path, record: bool = True, nice_recorder
 
     from .graph import NodeProcess, ros_args
     params = spec.node_params()
+    if time_mode is not None:
+        for name in ('plant_sim', 'ecms_controller'):
+            params[name]['time_mode'] = time_mode
     # the controller also waits until it hears the recogniser (its estimate subscription matched), so that no
     # period's level can be missed at start-up (style_sync would otherwise not wait for a recogniser it has not seen)
     waiting_ctrl = 'style_recognizer' + (',hev_bag_record' if record else '')
@@ -87,7 +97,8 @@ def graph_nodes(spec: RunSpec, bag_dir: Path, record: bool = True, nice_recorder
         # arrive once it is told to stop, and a killed node's publishers (matched until their lease expires) need
         # no longer wait than the plain quiet period (hev_bag_tools.record.DRAIN_QUIET_MATCHED_S)
         nodes.append(NodeProcess('hev_bag_record', 'hev_bag_tools', 'hev_bag_record',
-                                 ['-o', str(bag_dir), '--drain-quiet-matched', '0.5',
+                                 ['-o', str(bag_dir), *(['--drain-quiet-matched', '0.5'] if recorder_stopped_last
+                                                        else []),
                                   '--custom-data', *[f'{k}={v}' for k, v in run_custom_data(spec).items()]],
                                  drains=True, nice=nice_recorder))
     nodes += [

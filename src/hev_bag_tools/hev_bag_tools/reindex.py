@@ -17,8 +17,9 @@ cannot open such a directory at all (our ``BagReader`` reads it up to the break)
    ``custom_data`` and ``ros_distro`` of the last ``rosbag2`` record found.
 
 What was unreadable (the tail after the break: a chunk the recorder had not finished writing) cannot be
-recovered by any reader and is dropped; the tool says how many bytes that was. A bag that already has
-``metadata.yaml`` and only complete files is left alone (``--force`` rewrites ``metadata.yaml`` anyway).
+recovered by any reader and is dropped; the tool says how many bytes that was. A bag that already has a
+readable ``metadata.yaml`` and only complete files is left alone (``--force`` rewrites ``metadata.yaml`` anyway);
+an unreadable one (random bytes, a wrong structure, files it lists that are missing) is replaced.
 Exit codes: 0 done (or nothing to do), 1 not a bag / unreadable, 2 usage.
 """
 from __future__ import annotations
@@ -166,7 +167,15 @@ def reindex(bag, force: bool = False) -> tuple[list[FileReport], bool]:
             rep.dropped_bytes = f.stat().st_size - off if off is not None else 0
         scans.append((rep, recs))
     meta = bag / 'metadata.yaml'
-    if meta.is_file() and not force and not any(r.rewritten for r, _ in scans):
+    meta_ok = False
+    if meta.is_file():
+        from .bag_reader import BagReader
+        try:
+            BagReader(bag)                     # metadata.yaml parses and names the files that are there
+            meta_ok = True
+        except BagError:
+            meta_ok = False
+    if meta_ok and not force and not any(r.rewritten for r, _ in scans):
         return [r for r, _ in scans], False
     last = next((r.rosbag2 for r, _ in reversed(scans) if r.rosbag2), None) or {}
     custom = last.get('custom_data') if isinstance(last.get('custom_data'), dict) else None

@@ -1,10 +1,17 @@
-"""Issue 9, faults: ``hev-run`` with one of its node processes killed (SIGKILL) mid-run.
+"""Issues 9 and 14, faults: ``hev-run`` with one of its node processes killed (SIGKILL) mid-run, or interrupted.
 
 Each case starts hev-run on a 400 s slice, waits until the plant has made progress, SIGKILLs one node and expects:
 hev-run fails fast (exit 1, well before the slice could have ended) naming that node and showing its log tail;
 no process of the run is left; the bag of what was recorded opens and yields the messages; metrics.json holds the
 metrics of the recorded part, flagged partial. Killing the recorder leaves a truncated bag: the reader recovers it
-up to the last complete chunk and the metrics are computed from that, flagged partial.
+up to the last complete chunk and the metrics are computed from that, flagged partial; ``hev-bag-reindex`` makes it
+whole again.
+
+Issue 14 case 3: the bag is complete up to the failure — every plant topic and the controller's commands hold
+every step from 0 to their last one (no hole), the survivors' topics reach the last step that was published, and a
+killed node misses at most the few steps it had in flight. Case 9: a run stopped by Ctrl-C leaves a finalised bag
+that ``hev-eval`` flags partial (the sim time short of the slice), while a complete run's bag is not flagged.
+The time from the kill to hev-run's exit is printed; benchmarks/bench_run_kill.py measures it for the README.
 """
 from __future__ import annotations
 
@@ -23,6 +30,51 @@ from hev_bag_tools.bag_reader import BagReader
 BIN = Path(sys.executable).parent
 T_END = 400.0
 LABEL = 'moderate-3_ecms'
+STEP_NS = 20_000_000
+PLANT_TOPICS = ('/hev/driver/pedal', '/hev/vehicle/odom', '/hev/vehicle/accel', '/hev/battery/state',
+                '/hev/powertrain/state', '/hev/plant/diagnostics')
+#: steps a SIGKILLed node may have sent that the recorder had not received yet (in flight on the transport)
+IN_FLIGHT = 10
+
+
+def step_stamps(bag) -> dict[str, list[int]]:
+    """Per plant topic and for the torque commands: the step indices in the bag, in log-time order; and the
+    counts of the controller's EF and mode messages (unstamped)."""
+    from hev_bag_tools.inproc import cdr_stamp_ns
+    from hev_msgs_py import cdr
+    out: dict = {t: [] for t in (*PLANT_TOPICS, '/hev/ecms/torque_cmd')}
+    counts = {'/hev/ecms/equivalence_factor': 0, '/hev/ecms/mode': 0}
+    for m in BagReader(bag).messages(raise_on_error=False):
+        if m.topic in PLANT_TOPICS:
+            out[m.topic].append(cdr_stamp_ns(m.data) // STEP_NS)
+        elif m.topic == '/hev/ecms/torque_cmd':
+            out[m.topic].append(cdr.command(m.data).stamp_ns // STEP_NS)
+        elif m.topic in counts:
+            counts[m.topic] += 1
+    return out, counts
+
+
+def check_complete_up_to_the_failure(bag, victim: str) -> str:
+    """Issue 14 case 3 (module docstring); returns a one-line summary."""
+    steps, counts = step_stamps(bag)
+    for t, ks in steps.items():
+        assert ks == list(range(len(ks))), f'{t}: holes in the steps recorded: {sorted(set(range(max(ks) + 1)) - set(ks))[:10]}'
+    last = {t: len(ks) - 1 for t, ks in steps.items()}
+    plant_last = max(last[t] for t in PLANT_TOPICS)
+    cmd_last = last['/hev/ecms/torque_cmd']
+    slack = {t: plant_last - last[t] for t in PLANT_TOPICS}
+    if victim == 'plant_sim':
+        assert max(slack.values()) <= IN_FLIGHT, slack
+        assert cmd_last <= plant_last + IN_FLIGHT, (cmd_last, plant_last)
+    else:                                          # the plant survived: every step it published is in the bag
+        assert max(slack.values()) == 0, slack
+    if victim == 'ecms_controller':
+        assert plant_last - IN_FLIGHT <= cmd_last <= plant_last, (cmd_last, plant_last)
+        assert all(abs(n - (cmd_last + 1)) <= IN_FLIGHT for n in counts.values()), (counts, cmd_last)
+    else:                                          # the controller survived: it answered every step it got
+        assert cmd_last >= plant_last - 1 - (IN_FLIGHT if victim == 'plant_sim' else 0), (cmd_last, plant_last)
+        assert all(n == cmd_last + 1 for n in counts.values()), (counts, cmd_last)
+    return f'plant topics to step {plant_last} (slack {max(slack.values())}), commands to step {cmd_last}'
 
 
 def _procs(domain_id: int) -> dict[int, str]:
@@ -81,9 +133,11 @@ def test_hev_run_fails_fast_and_keeps_the_bag_when_a_node_is_killed(tmp_path, do
     reader = BagReader(bag)
     msgs = list(reader.messages(raise_on_error=False))
     assert len(msgs) > 1000
+    completeness = 'recorder killed'
     if victim != 'hev_bag_record':
         assert reader.error is None                # the recorder was stopped cleanly: a complete bag
         assert (bag / 'metadata.yaml').is_file()
+        completeness = check_complete_up_to_the_failure(bag, victim)
     metrics = json.loads((out / 'metrics.json').read_text())
     m = metrics[LABEL]['metrics']
     assert m['partial'] is True and m['partial_reason']
@@ -99,6 +153,50 @@ def test_hev_run_fails_fast_and_keeps_the_bag_when_a_node_is_killed(tmp_path, do
         assert r.returncode == 0, r.stderr
         assert 'PARTIAL' in r.stderr and 'equivalent fuel consumption' in r.stdout
         m2 = json.loads((tmp_path / 'm.json').read_text())[str(bag)]
-        assert m2['partial'] is True and m2['xi_l_per_100km'] == m['xi_l_per_100km']
+        # the same numbers as hev-run's (NaN when the readable part ends before the bus moved: 0 km)
+        assert m2['partial'] is True and (m2['xi_l_per_100km'] == m['xi_l_per_100km']
+                                          or m2['xi_l_per_100km'] != m2['xi_l_per_100km'] != m['xi_l_per_100km'])
+        # issue 14 case 4: hev-bag-reindex makes the file whole: it then reads without a break (its last steps are
+        # still incomplete: the recorder takes its topics' queues at different paces), and the run is partial
+        r = subprocess.run([str(BIN / 'hev-bag-reindex'), str(bag)], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0 and (bag / 'metadata.yaml').is_file(), r.stderr
+        assert BagReader(bag).message_count == len(list(BagReader(bag).messages())) == len(msgs)
+        r = subprocess.run([str(BIN / 'hev-eval'), str(bag), '--partial'], capture_output=True, text=True,
+                           timeout=120)
+        assert r.returncode == 0 and 'PARTIAL' in r.stderr and 'did not finish its cycle' in r.stderr, r.stderr
+        assert 'file breaks' not in r.stderr, r.stderr
     print(f'{victim}: hev-run failed {took:.1f} s after the kill; {len(msgs)} messages readable, '
-          f'{m["duration_s"]:.1f} s evaluated ({m["partial_reason"][:120]})')
+          f'{m["duration_s"]:.1f} s evaluated ({m["partial_reason"][:120]}); {completeness}')
+
+
+def test_ctrl_c_leaves_a_finalised_bag_that_hev_eval_flags_partial(tmp_path, domain_id):
+    out = tmp_path / 'run'
+    proc = subprocess.Popen([str(BIN / 'hev-run'), '--t-end', str(T_END), '--driver', 'moderate-3', '--strategy',
+                             'ecms', '--out', str(out), '--domain-id', str(domain_id), '--no-figures'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        plant_log = out / 'logs' / LABEL / 'plant_sim.log'
+        deadline = time.monotonic() + 90.0
+        while _progress(plant_log) < 45.0:
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, 'no progress'
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)            # Ctrl-C
+        stdout, stderr = proc.communicate(timeout=90.0)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130 and 'interrupted' in stderr, stderr
+    assert not _procs(domain_id)
+    bag = out / 'bags' / LABEL
+    reader = BagReader(bag)
+    assert reader.metadata is not None and len(list(reader.messages())) == reader.message_count   # finalised
+    check_complete_up_to_the_failure(bag, victim='')
+    r = subprocess.run([str(BIN / 'hev-eval'), str(bag), '--json', str(tmp_path / 'm.json')], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert 'PARTIAL' in r.stderr and 'did not finish its cycle' in r.stderr, r.stderr
+    m = json.loads((tmp_path / 'm.json').read_text())[str(bag)]
+    assert m['partial'] is True and f'of {T_END:.2f} s' in m['partial_reason'], m['partial_reason']
+    assert m['duration_s'] < T_END / 2

@@ -143,6 +143,10 @@ class NodeProcess:
 class GraphRun:
     """Start a set of node processes, follow the plant's progress, stop everything at the end."""
 
+    #: after a node died, the survivors keep running this long before they are stopped (``stop``): Fast DDS's
+    #: default writer heartbeat period (3 s), after which the transport has repaired what a recorder missed
+    SETTLE_S = 3.0
+
     def __init__(self, nodes: list[NodeProcess], main: str, domain_id: int, log_dir: Path,
                  progress=None, stall_timeout: float = 60.0, stop_timeout: float = 15.0):
         self.nodes = nodes
@@ -158,6 +162,7 @@ class GraphRun:
         self.peak_rss_mb: dict[str, float] = {}
         self.run_id = f'{os.getpid()}-{time.monotonic_ns()}'
         self.on_failure = None      # callable(message): told at once when the run fails, before the teardown
+        self._failed = False
 
     def env(self) -> dict:
         e = dict(os.environ)
@@ -212,11 +217,12 @@ class GraphRun:
                                      f' plant log tail:\n{main.log_tail()}')
                 time.sleep(0.05)
         except GraphError as exc:
+            self._failed = True
             if self.on_failure is not None:
                 self.on_failure(str(exc))
             raise
         finally:
-            self.stop()
+            self.stop(after_failure=self._failed)
         return wall
 
     def drain(self, timeout: float = 30.0):
@@ -230,13 +236,31 @@ class GraphRun:
             for n in group:
                 n.wait(max(0.1, deadline - time.monotonic()))
 
-    def stop(self):
-        """Tear down what still runs (after a failure or Ctrl-C; after a normal end ``drain`` already stopped all):
-        SIGTERM the publishers (each waits at most 1 s for acknowledgements, see node_utils.run_node), then SIGINT
-        the draining nodes (the recorder finalises its bag), each group with a deadline, SIGKILL what overstays.
-        Never leaves a process."""
-        for group, sig in (([n for n in self.nodes if not n.drains], signal.SIGTERM),
-                           ([n for n in self.nodes if n.drains], signal.SIGINT)):
+    def stop(self, after_failure: bool = True):
+        """Tear down what still runs (after a failure or Ctrl-C; after a normal end ``drain`` already stopped all),
+        publishers first, then the draining nodes (the recorder finalises its bag), each group with a deadline,
+        SIGKILL what overstays. Never leaves a process.
+
+        The recorder must first receive what the publishers sent: a sample the transport dropped on its way to a
+        starved recorder is sent again only on the writer's next heartbeat (Fast DDS: every 3 s), and a publisher
+        that exits before takes it along (measured: a Ctrl-C'd run's bag missed the last 467 pedal steps while
+        the plant exited "with unacknowledged samples"). So:
+
+        - Ctrl-C (``after_failure`` False; nobody died): the publishers get SIGINT and wait until every subscriber
+          acknowledged their samples (hev_msgs_py.node_utils.run_node, at most 10 s); nothing is lost.
+        - after a node died: a dead subscriber never acknowledges (it stays matched until its lease expires), so
+          that wait would always run out; the publishers are left running ``SETTLE_S`` first — one heartbeat
+          period, long enough for the transport to repair what the live recorder is missing — and then get
+          SIGTERM (at most 1 s more for acknowledgements).
+        """
+        publishers = [n for n in self.nodes if not n.drains]
+        draining = [n for n in self.nodes if n.drains]
+        if after_failure and any(n.poll() is None for n in draining) and any(n.poll() is None for n in publishers):
+            end = time.monotonic() + self.SETTLE_S
+            while time.monotonic() < end and any(n.poll() is None for n in draining):
+                time.sleep(0.05)
+        for group, sig in ((publishers, signal.SIGTERM if after_failure else signal.SIGINT),
+                           (draining, signal.SIGINT)):
             for n in group:
                 n.signal(sig)
             deadline = time.monotonic() + self.stop_timeout

@@ -166,15 +166,32 @@ def bench_graph(quick, record=False):
     return rows
 
 
+def bench_run_kill(quick):
+    """hev-run's stop after a SIGKILLed node (worst of the four victims) and the recorder's SIGKILL loss."""
+    import bench_run_kill as B
+    dom = 150 + os.getpid() % 40
+    res = [B.measure(v, dom) for v in B.VICTIMS]
+    worst = max(res, key=lambda r: r['exit_s'])
+    loss = B.record_kill_loss(reps=1 if quick else 3)
+    return [_row('hev-run stops after a node is SIGKILLed (worst of the four nodes)', round(worst['exit_s'], 1), 's',
+                 '(reported)', all(r['returncode'] == 1 and r['partial'] for r in res),
+                 'kill -> hev-run exit with partial metrics, 400 s slice killed at 45 s: ' +
+                 ', '.join(f'{r["victim"]} {r["exit_s"]:.1f} s (nodes gone {r["nodes_gone_s"]:.1f} s)' for r in res) +
+                 ' (benchmarks/bench_run_kill.py)'),
+            _row('recorder SIGKILL: data lost (log time before the kill)', round(max(loss), 2), 's', '< 1 s',
+                 max(loss) < 1.0, f'newest recovered message vs the kill, 5000 msg/s, max of {len(loss)} '
+                 '(bag_record_throughput.py --kill)')]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='fewer repetitions, 300 s graph run, no DP')
     ap.add_argument('--only', nargs='*', default=None,
-                    help='subset: ecms recognizer plant offline dp publish graph graph_record')
+                    help='subset: ecms recognizer plant offline dp publish graph graph_record run_kill')
     args = ap.parse_args(argv)
     benches = {'ecms': bench_ecms, 'recognizer': bench_recognizer, 'plant': bench_plant, 'offline': bench_offline,
                'dp': bench_dp, 'publish': bench_publish, 'graph': bench_graph,
-               'graph_record': lambda q: bench_graph(q, record=True)}
+               'graph_record': lambda q: bench_graph(q, record=True), 'run_kill': bench_run_kill}
     wanted = args.only or [k for k in benches if not (args.quick and k == 'dp')]
     rows = []
     for name in wanted:

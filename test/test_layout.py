@@ -69,7 +69,7 @@ def test_colcon_build_installs_ros2_run_layout(tmp_path):
     # each package's defaults are installed beside it
     assert (inst / 'hev_plant_sim' / 'share' / 'hev_plant_sim' / 'config' / 'cycles' / 'ccbc.csv').is_file()
     # the launch file of the graph is installed, and everything it names exists in the install tree
-    launch = inst / 'hev_experiments' / 'share' / 'hev_experiments' / 'launch' / 'hev_graph.launch.xml'
+    launch = inst / 'hev_experiments' / 'share' / 'hev_experiments' / 'launch' / 'hev_graph.launch.py'
     assert launch.is_file()
     check_launch_file(launch, inst)
     # the installed contract imports from the install tree (PYTHONPATH as colcon's setup scripts would set it)
@@ -81,26 +81,19 @@ def test_colcon_build_installs_ros2_run_layout(tmp_path):
 
 
 def check_launch_file(launch: Path, inst: Path):
-    """Every <node pkg exec> of the launch file is an installed executable, every <param from> an installed file."""
-    import re
-    root = ET.parse(launch).getroot()
-    nodes = root.findall('node')
-    assert {n.get('exec') for n in nodes} >= {'plant_sim', 'style_recognizer', 'ecms_controller', 'hev_bag_record'}
+    """The installed launch file is the source's; every node it starts (hev_experiments.launch_graph, checked
+    against the Jazzy launch API in test/robustness/test_launch.py) is an installed executable, and its parameters
+    file is installed in share/<pkg>/config."""
+    assert launch.read_text() == (SRC / 'hev_experiments' / 'launch' / 'hev_graph.launch.py').read_text()
+    from hev_experiments.launch_graph import launch_nodes
+    nodes = launch_nodes({})
+    assert {n.executable for n in nodes} >= {'plant_sim', 'style_recognizer', 'ecms_controller', 'hev_bag_record'}
     for n in nodes:
-        pkg, exe = n.get('pkg'), n.get('exec')
-        assert (inst / pkg / 'lib' / pkg / exe).is_file(), f'launch names {pkg}/{exe}, not installed'
-        for prm in n.findall('param'):
-            src = prm.get('from')
-            if src is None:
-                assert prm.get('name') and prm.get('value') is not None
-                continue
-            m = re.fullmatch(r'\$\(find-pkg-share (\w+)\)/(.+)', src)
-            assert m, src
-            path = inst / m[1] / 'share' / m[1] / m[2]
-            assert path.is_file(), f'launch names parameters file {src} -> {path}, not installed'
+        assert (inst / n.package / 'lib' / n.package / n.executable).is_file(), f'launch starts {n.package}/{n.executable}, not installed'
+        if '--params-file' in n.ros_arguments:
+            name = Path(n.ros_arguments[n.ros_arguments.index('--params-file') + 1]).name
+            path = inst / n.package / 'share' / n.package / 'config' / name
+            assert path.is_file(), f'launch names parameters file {name} -> {path}, not installed'
             import yaml
             doc = yaml.safe_load(path.read_text())
             assert 'ros__parameters' in doc['/**'], path
-        declared = {a.get('name') for a in root.findall('arg')}
-        used = set(re.findall(r'\$\(var (\w+)\)', launch.read_text()))
-        assert used <= declared, used - declared

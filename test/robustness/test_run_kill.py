@@ -200,3 +200,21 @@ def test_ctrl_c_leaves_a_finalised_bag_that_hev_eval_flags_partial(tmp_path, dom
     m = json.loads((tmp_path / 'm.json').read_text())[str(bag)]
     assert m['partial'] is True and f'of {T_END:.2f} s' in m['partial_reason'], m['partial_reason']
     assert m['duration_s'] < T_END / 2
+
+
+def test_readme_stop_figures_are_the_benchmark_s():
+    """The README's "hev-run exits within ..." figures are benchmarks/bench_run_kill.py's (run_all.py --only run_kill),
+    not typed by hand."""
+    import re
+    root = Path(__file__).resolve().parents[2]
+    rows = json.loads((root / 'benchmarks' / 'results.json').read_text())['rows']
+    stop = next(r for r in rows if r['figure'].startswith('hev-run stops after a node is SIGKILLed'))
+    loss = next(r for r in rows if r['figure'].startswith('recorder SIGKILL: data lost'))
+    readme = (root / 'README.md').read_text()
+    gone = max(float(x) for x in re.findall(r'nodes gone ([0-9.]+) s', stop['how']))
+    assert f'hev-run exits\n  within {stop["value"]} s of the kill' in readme or \
+        f'hev-run exits within {stop["value"]} s of the kill' in readme
+    assert f'every node process gone within {gone} s' in readme
+    for r in (stop, loss):
+        assert f'| {r["figure"]} | {r["value"]} {r["unit"]} |' in readme, r['figure']
+    assert loss['value'] < 1.0

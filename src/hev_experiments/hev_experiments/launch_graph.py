@@ -14,7 +14,8 @@ that applies ``exit_verdict``:
   ``NodeFailed``; the LaunchService logs "Caught exception in launch ...: <message>", shuts down and returns 1.)
 - ``plant_sim`` exiting 0 is the end of the run: the graph is shut down (the recorder finishes its bag), exit 0.
 - any other node exiting 0 before the shutdown stopped the graph on its own: a failure as well.
-- exits during the shutdown with code 0 are the expected ones.
+- exits during the shutdown with code 0 are the expected ones, and so are those by the shutdown's own SIGINT or
+  SIGTERM (a node still starting up) — except the recorder's.
 
 Stopping: on shutdown ros2 launch sends SIGINT to every process, SIGTERM after ``sigterm_timeout`` and SIGKILL
 ``sigkill_timeout`` later (launch.actions.ExecuteLocal). A node waits up to 10 s after SIGINT for its outputs to
@@ -25,6 +26,7 @@ failure to about 5 s; the recorder, which drains and finishes its bag, 8 + 5 s.
 from __future__ import annotations
 
 import math
+import signal
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -125,8 +127,17 @@ def launch_nodes(values: dict) -> list[LaunchNode]:
     return out
 
 
+RECORDER = 'hev_bag_record'
+
+
 def exit_verdict(node: str, returncode: int | None, shutting_down: bool) -> tuple[str, str]:
-    """What the launch does when ``node`` exits: ('fail', message), ('shutdown', reason) or ('ignore', '')."""
+    """What the launch does when ``node`` exits: ('fail', message), ('shutdown', reason) or ('ignore', '').
+
+    During the shutdown a node that the shutdown's own SIGINT/SIGTERM ended (exit -2/-15: it was still starting
+    up, before its signal handlers were installed) is expected too — except the recorder, whose bag would then be
+    unfinished."""
+    if shutting_down and returncode in (-signal.SIGINT, -signal.SIGTERM) and node != RECORDER:
+        return 'ignore', ''
     if returncode != 0:
         return 'fail', (f'hev_graph: {node} exited with code {returncode} (its log is above); the graph was shut '
                         f'down')

@@ -58,7 +58,7 @@ def parse_qos_profiles(value) -> tuple:
         try:
             value = yaml.safe_load(value)
         except yaml.YAMLError as exc:
-            raise BagReadError(f'offered_qos_profiles is not YAML: {exc}') from None
+            raise BagReadError(f'offered_qos_profiles is not YAML: {" ".join(str(exc).split())}') from None
     if value is None:
         return ()
     if not isinstance(value, list) or not all(isinstance(q, dict) for q in value):

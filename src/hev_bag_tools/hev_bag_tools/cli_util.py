@@ -57,6 +57,17 @@ def input_conflict(output, inputs) -> str | None:
         ip = Path(inp).expanduser().resolve()
         if out == ip or (out.exists() and ip.exists() and os.path.samefile(out, ip)):
             return f'{output} is the input {inp}'
-        if ip.is_dir() and ip in out.parents:
-            return f'{output} is inside the input bag directory {inp}'
+        if ip.is_dir():
+            if ip in out.parents:
+                return f'{output} is inside the input bag directory {inp}'
+            if out.exists():
+                for f in ip.iterdir():
+                    if f.is_file() and os.path.samefile(out, f):
+                        return f'{output} is the file {f.name} of the input bag {inp} (a link to it)'
     return None
+
+
+def one_line(exc, limit: int = 600) -> str:
+    """An error message on one line (YAML and rmw errors span several), cut to ``limit`` characters."""
+    text = ' '.join(str(exc).split())
+    return text if len(text) <= limit else text[:limit] + '...'

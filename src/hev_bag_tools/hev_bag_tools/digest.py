@@ -19,6 +19,7 @@ import hashlib
 import sys
 
 from .bag_reader import BagReader
+from .cli_util import one_line
 from .errors import BagError
 
 
@@ -67,7 +68,7 @@ def main(argv=None) -> int:
     try:
         ds = [topic_digests(b, args.topics, raw=args.raw) for b in args.bags]
     except BagError as exc:
-        print(f'hev-bag-digest: {exc}', file=sys.stderr)
+        print(f'hev-bag-digest: {one_line(exc)}', file=sys.stderr)
         return 1
     topics = sorted(set().union(*ds))
     differ = []

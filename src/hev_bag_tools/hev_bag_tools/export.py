@@ -36,7 +36,7 @@ import numpy as np
 from hev_msgs_py import topics as T
 
 from .bag_reader import BagReader
-from .cli_util import input_conflict
+from .cli_util import input_conflict, one_line
 from .errors import BagError
 
 _INT_COLUMNS = {'style_truth', 'gear', 'engine_on', 'plant_mode', 'clipped', 'cmd_engine_on', 'ecms_mode',
@@ -214,7 +214,7 @@ def main(argv=None) -> int:
         reader = BagReader(args.bag, args.topics)
         samples, err = collect(reader, args.topics)
     except BagError as exc:
-        print(f'hev-bag-export: {exc}', file=sys.stderr)
+        print(f'hev-bag-export: {one_line(exc)}', file=sys.stderr)
         return 1
     t_ns, cols = align(samples)
     try:

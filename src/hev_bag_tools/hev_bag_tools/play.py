@@ -32,7 +32,7 @@ from typing import Callable, Iterable
 from hev_msgs_py import topics as T
 
 from .bag_reader import BagReader
-from .cli_util import finite_float, init_error_message, split_ros_args
+from .cli_util import finite_float, init_error_message, split_ros_args, one_line
 from .errors import BagError, TruncatedBagError
 
 CLOCK_TOPIC = T.CLOCK
@@ -281,7 +281,7 @@ def main(argv=None) -> int:
                             topics=args.topics, remap=_parse_remaps(args.remap), loop=args.loop,
                             clock=args.clock is not None, clock_hz=args.clock or DEFAULT_CLOCK_HZ)
         except BagError as exc:
-            print(f'hev_bag_play: {exc}', file=sys.stderr)
+            print(f'hev_bag_play: {one_line(exc)}', file=sys.stderr)
             return 1
         nodes = sorted({n.strip() for a in args.wait_for_nodes for n in a.split(',') if n.strip()})
         wait_s = args.wait_subscribers if args.wait_subscribers > 0 else (DEFAULT_NODE_WAIT_S if nodes else 0.0)

@@ -36,7 +36,7 @@ from typing import Iterable
 from hev_msgs_py import topics as T
 
 from .bag_writer import BagWriter
-from .cli_util import finite_float, init_error_message, split_ros_args
+from .cli_util import finite_float, init_error_message, split_ros_args, one_line
 from .errors import BagError
 from .inproc import cdr_stamp_ns, contract_topics, stamp_offset
 
@@ -287,7 +287,7 @@ def main(argv=None) -> int:
     try:
         custom = parse_custom_data(args.custom_data)
     except BagError as exc:
-        print(f'hev_bag_record: {exc}', file=sys.stderr)
+        print(f'hev_bag_record: {one_line(exc)}', file=sys.stderr)
         return 2
 
     stop = {'why': None, 'signals': 0}
@@ -313,7 +313,7 @@ def main(argv=None) -> int:
             rec = Recorder(node, args.output, args.topics, overwrite=args.overwrite, custom_data=custom,
                            log=lambda text: print(f'hev_bag_record: {text}', file=sys.stderr, flush=True))
         except BagError as exc:
-            print(f'hev_bag_record: {exc}', file=sys.stderr)
+            print(f'hev_bag_record: {one_line(exc)}', file=sys.stderr)
             return 1
         if args.executor == 'events':
             from rclpy.experimental import EventsExecutor

@@ -37,6 +37,7 @@ from mcap.writer import CompressionType, Writer as McapWriter
 from .bag_reader import MCAP_MAGIC, _records, _split_index, parse_qos_profiles
 from .bag_writer import (DEFAULT_CHUNK_SIZE, ROS_DISTRO, TopicInfo, bagfile_information,
                          write_metadata_yaml)
+from .cli_util import one_line
 from .errors import BagError, BagReadError
 
 
@@ -203,7 +204,7 @@ def main(argv=None) -> int:
     try:
         reports, wrote = reindex(args.bag, force=args.force)
     except BagError as exc:
-        print(f'hev-bag-reindex: {exc}', file=sys.stderr)
+        print(f'hev-bag-reindex: {one_line(exc)}', file=sys.stderr)
         return 1
     except OSError as exc:
         print(f'hev-bag-reindex: {exc.filename or args.bag}: {exc.strerror or exc}', file=sys.stderr)

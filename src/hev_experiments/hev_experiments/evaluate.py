@@ -64,6 +64,8 @@ def main(argv=None) -> int:
             m = evaluate_one(bag, period_s=args.period, vehicle=args.vehicle, allow_partial=args.partial)
         except (ValueError, OSError) as exc:
             text = ' '.join(str(exc).split())
+            if len(text) > 600:
+                text = text[:600] + '...'
             print(f'hev-eval: {text if str(bag) in text else f"{bag}: {text}"}', file=sys.stderr)
             return 1
         label = Path(bag).name + (' (partial)' if m.get('partial') else '')

@@ -24,33 +24,12 @@ import threading
 import time
 from pathlib import Path
 
+from hev_experiments.graph import last_progress as _progress, run_processes as _procs
+
 BIN = Path(sys.executable).parent
 HERE = Path(__file__).resolve().parent
 VICTIMS = ('ecms_controller', 'style_recognizer', 'plant_sim', 'hev_bag_record')
 LABEL = 'moderate-3_ecms'
-
-
-def _procs(domain_id: int) -> dict[int, str]:
-    out = {}
-    for d in Path('/proc').iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            env = (d / 'environ').read_bytes().split(b'\0')
-            cmd = (d / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
-        except OSError:
-            continue
-        if f'ROS_DOMAIN_ID={domain_id}'.encode() in env and any(e.startswith(b'HEV_RUN_ID=') for e in env):
-            out[int(d.name)] = cmd
-    return out
-
-
-def _progress(log: Path) -> float:
-    try:
-        lines = [ln for ln in log.read_text(errors='replace').splitlines() if 'progress t=' in ln]
-    except OSError:
-        return -1.0
-    return float(lines[-1].split('progress t=')[1].split('/')[0]) if lines else -1.0
 
 
 def measure(victim: str, domain_id: int) -> dict:

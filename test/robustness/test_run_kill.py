@@ -26,6 +26,7 @@ from pathlib import Path
 import pytest
 
 from hev_bag_tools.bag_reader import BagReader
+from hev_experiments.graph import last_progress, run_processes
 
 BIN = Path(sys.executable).parent
 T_END = 400.0
@@ -77,43 +78,32 @@ def check_complete_up_to_the_failure(bag, victim: str) -> str:
     return f'plant topics to step {plant_last} (slack {max(slack.values())}), commands to step {cmd_last}'
 
 
-def _procs(domain_id: int) -> dict[int, str]:
-    """pid -> command line of live processes started by a hev-run on this domain id."""
-    out = {}
-    for d in Path('/proc').iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            env = (d / 'environ').read_bytes().split(b'\0')
-            cmd = (d / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
-        except OSError:
-            continue
-        if f'ROS_DOMAIN_ID={domain_id}'.encode() in env and any(e.startswith(b'HEV_RUN_ID=') for e in env):
-            out[int(d.name)] = cmd
-    return out
+_procs = run_processes
+_progress = last_progress
 
 
-def _progress(log: Path) -> float:
-    try:
-        lines = [ln for ln in log.read_text(errors='replace').splitlines() if 'progress t=' in ln]
-    except OSError:
-        return -1.0
-    return float(lines[-1].split('progress t=')[1].split('/')[0]) if lines else -1.0
+def _start_run(out: Path, domain_id: int, until_s: float = 45.0) -> subprocess.Popen:
+    """hev-run on the 400 s slice, returned once the plant has reached ``until_s`` of sim time (the bus has started
+    at 30 s and the bag has chunks); a generous cap on the wait, not a deadline."""
+    proc = subprocess.Popen([str(BIN / 'hev-run'), '--t-end', str(T_END), '--driver', 'moderate-3', '--strategy',
+                             'ecms', '--out', str(out), '--domain-id', str(domain_id), '--no-figures'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    plant_log = out / 'logs' / LABEL / 'plant_sim.log'
+    deadline = time.monotonic() + 300.0
+    while _progress(plant_log) < until_s:
+        if proc.poll() is not None or time.monotonic() > deadline:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+            pytest.fail(f'no progress: {proc.communicate()}')
+        time.sleep(0.2)
+    return proc
 
 
 @pytest.mark.parametrize('victim', ['ecms_controller', 'style_recognizer', 'plant_sim', 'hev_bag_record'])
 def test_hev_run_fails_fast_and_keeps_the_bag_when_a_node_is_killed(tmp_path, domain_id, victim):
     out = tmp_path / 'run'
-    proc = subprocess.Popen([str(BIN / 'hev-run'), '--t-end', str(T_END), '--driver', 'moderate-3', '--strategy',
-                             'ecms', '--out', str(out), '--domain-id', str(domain_id), '--no-figures'],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = _start_run(out, domain_id)
     try:
-        plant_log = out / 'logs' / LABEL / 'plant_sim.log'
-        deadline = time.monotonic() + 90.0
-        while _progress(plant_log) < 45.0:          # the bus has started (t > 30 s) and the bag has chunks
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, f'no progress: {plant_log.read_text() if plant_log.exists() else ""}'
-            time.sleep(0.2)
         pids = [pid for pid, cmd in _procs(domain_id).items() if f'/{victim} ' in cmd + ' ']
         assert len(pids) == 1, _procs(domain_id)
         os.kill(pids[0], signal.SIGKILL)
@@ -171,16 +161,8 @@ def test_hev_run_fails_fast_and_keeps_the_bag_when_a_node_is_killed(tmp_path, do
 
 def test_ctrl_c_leaves_a_finalised_bag_that_hev_eval_flags_partial(tmp_path, domain_id):
     out = tmp_path / 'run'
-    proc = subprocess.Popen([str(BIN / 'hev-run'), '--t-end', str(T_END), '--driver', 'moderate-3', '--strategy',
-                             'ecms', '--out', str(out), '--domain-id', str(domain_id), '--no-figures'],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = _start_run(out, domain_id)
     try:
-        plant_log = out / 'logs' / LABEL / 'plant_sim.log'
-        deadline = time.monotonic() + 90.0
-        while _progress(plant_log) < 45.0:
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, 'no progress'
-            time.sleep(0.2)
         proc.send_signal(signal.SIGINT)            # Ctrl-C
         stdout, stderr = proc.communicate(timeout=90.0)
     finally:

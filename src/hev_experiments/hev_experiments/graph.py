@@ -27,6 +27,33 @@ from pathlib import Path
 PROGRESS_RE = re.compile(r'progress t=(?P<t>[0-9.]+)/(?P<total>[0-9.]+) s')
 
 
+def run_processes(domain_id: int) -> dict[int, str]:
+    """pid -> command line of the live processes a GraphRun started on ``domain_id`` (they carry HEV_RUN_ID in
+    their environment): for tests and benchmarks that prove nothing is left behind, or pick a node to kill."""
+    out = {}
+    for d in Path('/proc').iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            env = (d / 'environ').read_bytes().split(b'\0')
+            cmd = (d / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
+        except OSError:
+            continue
+        if f'ROS_DOMAIN_ID={domain_id}'.encode() in env and any(e.startswith(b'HEV_RUN_ID=') for e in env):
+            out[int(d.name)] = cmd
+    return out
+
+
+def last_progress(plant_log) -> float:
+    """The sim time of the last progress line in a plant log (PROGRESS_RE), or -1 if there is none yet."""
+    try:
+        text = Path(plant_log).read_text(errors='replace')
+    except OSError:
+        return -1.0
+    found = PROGRESS_RE.findall(text)
+    return float(found[-1][0]) if found else -1.0
+
+
 class GraphError(RuntimeError):
     """A node failed, stalled or could not be started; the message carries its log tail."""
 

@@ -17,6 +17,10 @@ that applies ``exit_verdict``:
 - exits during the shutdown with code 0 are the expected ones, and so are those by the shutdown's own SIGINT or
   SIGTERM (a node still starting up) — except the recorder's.
 
+The recorder and the recogniser run with hev-run's lower scheduling priority (``prefix='nice -n 10'`` / ``5``:
+hev_experiments.run.graph_nodes says why); launch then names their processes ``nice-<n>`` in its log lines, and
+``--launch-prefix`` does not apply to these two (a prefix given by the launch file replaces it).
+
 Stopping: on shutdown ros2 launch sends SIGINT to every process, SIGTERM after ``sigterm_timeout`` and SIGKILL
 ``sigkill_timeout`` later (launch.actions.ExecuteLocal). A node waits up to 10 s after SIGINT for its outputs to
 be acknowledged (hev_msgs_py.node_utils.run_node) — the whole 10 s when a subscriber was killed, since a dead

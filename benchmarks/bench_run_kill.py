@@ -65,9 +65,15 @@ def measure(victim: str, domain_id: int) -> dict:
             reader.join(timeout=5)
             said = seen['said'] - t0 if 'said' in seen else None
         finally:
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
+            if proc.poll() is None:            # hev-run stops its graph on SIGINT; its nodes are in sessions of
+                proc.send_signal(signal.SIGINT)  # their own, so a SIGKILL of hev-run alone would orphan them
+                try:
+                    proc.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait()
+            for pid in _procs(domain_id):
+                os.kill(pid, signal.SIGKILL)
         metrics = json.loads((out / 'metrics.json').read_text())[LABEL]['metrics']
     return {'victim': victim, 'says_s': said, 'nodes_gone_s': gone if gone is not None else done, 'exit_s': done,
             'returncode': proc.returncode, 'partial': metrics.get('partial')}

@@ -86,6 +86,23 @@ _procs = run_processes
 _progress = last_progress
 
 
+def _reap(proc, domain_id: int) -> None:
+    """After a failed test: stop hev-run (SIGINT stops its graph; its nodes run in sessions of their own, so
+    SIGKILLing hev-run alone would orphan them), then kill whatever of its run is left."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    for pid in run_processes(domain_id):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
 def _start_run(out: Path, domain_id: int, until_s: float = 45.0) -> subprocess.Popen:
     """hev-run on the 400 s slice, returned once the plant has reached ``until_s`` of sim time (the bus has started
     at 30 s and the bag has chunks); a generous cap on the wait, not a deadline."""
@@ -96,8 +113,7 @@ def _start_run(out: Path, domain_id: int, until_s: float = 45.0) -> subprocess.P
     deadline = time.monotonic() + 300.0
     while _progress(plant_log) < until_s:
         if proc.poll() is not None or time.monotonic() > deadline:
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
+            _reap(proc, domain_id)
             pytest.fail(f'no progress: {proc.communicate()}')
         time.sleep(0.2)
     return proc
@@ -115,9 +131,7 @@ def test_hev_run_fails_fast_and_keeps_the_bag_when_a_node_is_killed(tmp_path, do
         stdout, stderr = proc.communicate(timeout=90.0)
         took = time.monotonic() - t_kill
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        _reap(proc, domain_id)
     assert proc.returncode == 1, stdout + stderr
     assert f'{victim} exited' in stderr and 'code -9' in stderr, stderr
     assert '$ ' in stderr                          # the log tail (it starts with the command line) is shown
@@ -170,9 +184,7 @@ def test_ctrl_c_leaves_a_finalised_bag_that_hev_eval_flags_partial(tmp_path, dom
         proc.send_signal(signal.SIGINT)            # Ctrl-C
         stdout, stderr = proc.communicate(timeout=90.0)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        _reap(proc, domain_id)
     assert proc.returncode == 130 and 'interrupted' in stderr, stderr
     assert not _procs(domain_id)
     bag = out / 'bags' / LABEL

@@ -19,6 +19,7 @@ import hashlib
 import sys
 
 from .bag_reader import BagReader
+from .cli_util import one_line
 from .errors import BagError
 
 
@@ -41,7 +42,10 @@ def topic_digests(path, topics=None, raw: bool = False) -> dict[str, tuple[int, 
             data = m.data
         else:
             decode, encode = codecs[m.topic]
-            data = encode(decode(m.data))
+            try:
+                data = encode(decode(m.data))
+            except Exception as exc:  # noqa: BLE001 - the mcap_ros2 codec raises struct/Index/Value errors
+                raise reader.decode_error(m, exc) from None
         h = hashes.get(m.topic)
         if h is None:
             h = hashes[m.topic] = hashlib.sha256()
@@ -64,7 +68,7 @@ def main(argv=None) -> int:
     try:
         ds = [topic_digests(b, args.topics, raw=args.raw) for b in args.bags]
     except BagError as exc:
-        print(f'hev-bag-digest: {exc}', file=sys.stderr)
+        print(f'hev-bag-digest: {one_line(exc)}', file=sys.stderr)
         return 1
     topics = sorted(set().union(*ds))
     differ = []

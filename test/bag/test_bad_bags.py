@@ -153,6 +153,7 @@ def _check_one_line(name, r, bag, topic=None):
     return True
 
 
+@pytest.mark.process
 @pytest.mark.parametrize('kind', KINDS)
 def test_bad_bag_is_one_line_error_for_every_tool(kind, tmp_path):
     bag, topic = make_bad(kind, tmp_path)
@@ -197,6 +198,7 @@ def _digest_tree(path):
     return h.hexdigest()
 
 
+@pytest.mark.process
 def test_tools_never_overwrite_an_input(tmp_path):
     bag = _good(tmp_path / 'rec')
     f = bag / 'rec_0.mcap'

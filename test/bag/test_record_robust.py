@@ -131,6 +131,7 @@ def rclpy_duration(s):
     return Duration(seconds=s)
 
 
+@pytest.mark.process
 def test_reindex_replaces_an_unreadable_metadata_yaml_and_refuses_non_bags(tmp_path):
     from hev_bag_tools.inproc import write_bag
     bag = tmp_path / 'b'

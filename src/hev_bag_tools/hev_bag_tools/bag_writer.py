@@ -1,6 +1,6 @@
 """Write a rosbag2 (Jazzy, metadata version 9) bag directory with one MCAP file — pure Python, no rclpy.
 
-Layout written (the one rosbag2's MCAP storage plugin writes, see /work/shared/ROS_NOTES.md):
+Layout written (the one rosbag2's MCAP storage plugin writes; the tests read every bag back with ``rosbags``):
 
     <dir>/<name>_0.mcap     MCAP, profile ``ros2``, chunked (zstd), with summary, indexes and CRCs
     <dir>/metadata.yaml     ``rosbag2_bagfile_information`` (version 9, storage_identifier mcap)

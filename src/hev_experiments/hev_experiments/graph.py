@@ -1,8 +1,8 @@
 """Run the node graph as separate processes, the way ``ros2 run`` would start them, and stop it cleanly.
 
 One GraphRun = plant_sim + style_recognizer + ecms_controller (+ hev_bag_record) on a private ROS_DOMAIN_ID:
-- every process gets the whole environment (the ROS wheels re-exec Python with LD_LIBRARY_PATH set; see
-  ROS_NOTES) plus the domain id, runs in its own session (so a terminal's Ctrl-C reaches only us, and we signal
+- every process gets the whole environment (the ROS wheels re-exec Python with LD_LIBRARY_PATH set, so a child
+  must inherit it) plus the domain id, runs in its own session (so a terminal's Ctrl-C reaches only us, and we signal
   children directly), and logs to ``<out>/logs/<node>.log``;
 - the plant waits (its ``wait_for_nodes`` parameter) until every other node's subscriptions are matched, so no
   step is lost at start-up; progress comes from the plant's own progress log lines, so watching costs no DDS

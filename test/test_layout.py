@@ -1,5 +1,4 @@
 """The packages under src/ build with colcon as on a stock Jazzy install, into the layout `ros2 run` expects."""
-import ast
 import os
 import shutil
 import subprocess
@@ -17,14 +16,12 @@ NODES = {'hev_plant_sim': 'plant_sim', 'hev_style_recognizer': 'style_recognizer
 
 
 def console_scripts(pkg: str) -> list[str]:
-    """Executable names declared in a package's setup.py (parsed, not executed)."""
-    tree = ast.parse((SRC / pkg / 'setup.py').read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Dict):
-            for k, v in zip(node.keys, node.values):
-                if isinstance(k, ast.Constant) and k.value == 'console_scripts':
-                    return [e.value.split('=')[0].strip() for e in v.elts]
-    return []
+    """Executable names declared in a package's setup.cfg (its metadata, read as data)."""
+    import configparser
+    cfg = configparser.ConfigParser()
+    cfg.read(SRC / pkg / 'setup.cfg')
+    text = cfg.get('options.entry_points', 'console_scripts', fallback='')
+    return [line.split('=')[0].strip() for line in text.splitlines() if line.strip()]
 
 
 def test_every_package_is_a_format3_ament_python_package():
@@ -37,6 +34,7 @@ def test_every_package_is_a_format3_ament_python_package():
         assert (SRC / pkg / 'resource' / pkg).is_file(), pkg
         cfg = (SRC / pkg / 'setup.cfg').read_text()
         assert f'install_scripts=$base/lib/{pkg}' in cfg, pkg
+        assert f'name = {pkg}' in cfg and f'share/{pkg} = package.xml' in cfg, pkg
         deps = {e.text for e in root.iter() if e.tag.endswith('depend')}
         src_imports = ' '.join(p.read_text() for p in (SRC / pkg / pkg).rglob('*.py'))
         for ros_dep in ('rclpy', 'numpy', 'scipy', 'yaml', 'matplotlib'):
@@ -49,6 +47,8 @@ def test_every_package_is_a_format3_ament_python_package():
 
 @pytest.mark.skipif(shutil.which('colcon', path=os.path.dirname(sys.executable)) is None,
                     reason='colcon not installed in this environment')
+@pytest.mark.slow
+@pytest.mark.process
 def test_colcon_build_installs_ros2_run_layout(tmp_path):
     colcon = shutil.which('colcon', path=os.path.dirname(sys.executable))
     # build from a copy so the test never writes build artefacts into the source tree
@@ -69,7 +69,7 @@ def test_colcon_build_installs_ros2_run_layout(tmp_path):
     # each package's defaults are installed beside it
     assert (inst / 'hev_plant_sim' / 'share' / 'hev_plant_sim' / 'config' / 'cycles' / 'ccbc.csv').is_file()
     # the launch file of the graph is installed, and everything it names exists in the install tree
-    launch = inst / 'hev_experiments' / 'share' / 'hev_experiments' / 'launch' / 'hev_graph.launch.xml'
+    launch = inst / 'hev_experiments' / 'share' / 'hev_experiments' / 'launch' / 'hev_graph.launch.py'
     assert launch.is_file()
     check_launch_file(launch, inst)
     # the installed contract imports from the install tree (PYTHONPATH as colcon's setup scripts would set it)
@@ -80,27 +80,43 @@ def test_colcon_build_installs_ros2_run_layout(tmp_path):
     assert out.returncode == 0 and str(inst) in out.stdout, out.stderr
 
 
+@pytest.mark.skipif(shutil.which('colcon', path=os.path.dirname(sys.executable)) is None,
+                    reason='colcon not installed in this environment')
+@pytest.mark.slow
+@pytest.mark.process
+def test_each_package_builds_alone(tmp_path):
+    """No package needs another one's sources to build: each is built on its own (``--base-paths src/<pkg>``) into
+    its own install tree, with its console scripts and data files."""
+    colcon = shutil.which('colcon', path=os.path.dirname(sys.executable))
+    shutil.copytree(ROOT / 'src', tmp_path / 'ws' / 'src', ignore=shutil.ignore_patterns('*.egg-info', '__pycache__'))
+    shutil.copytree(ROOT / 'config', tmp_path / 'ws' / 'config')
+    ws = tmp_path / 'ws'
+    for pkg in PACKAGES:
+        inst = ws / f'install_{pkg}'
+        proc = subprocess.run([colcon, '--log-base', str(ws / f'log_{pkg}'), 'build', '--base-paths', f'src/{pkg}',
+                               '--build-base', f'build_{pkg}', '--install-base', str(inst)],
+                              cwd=ws, capture_output=True, text=True, timeout=300, env=dict(os.environ))
+        assert proc.returncode == 0, pkg + proc.stdout[-2000:] + proc.stderr[-2000:]
+        assert sorted(p.name for p in inst.iterdir() if p.is_dir()) == [pkg], pkg
+        assert (inst / pkg / 'share' / pkg / 'package.xml').is_file(), pkg
+        for exe in console_scripts(pkg):
+            assert (inst / pkg / 'lib' / pkg / exe).is_file(), f'{pkg}: {exe}'
+
+
 def check_launch_file(launch: Path, inst: Path):
-    """Every <node pkg exec> of the launch file is an installed executable, every <param from> an installed file."""
-    import re
-    root = ET.parse(launch).getroot()
-    nodes = root.findall('node')
-    assert {n.get('exec') for n in nodes} >= {'plant_sim', 'style_recognizer', 'ecms_controller', 'hev_bag_record'}
+    """The installed launch file is the source's; every node it starts (hev_experiments.launch_graph, checked
+    against the Jazzy launch API in test/robustness/test_launch.py) is an installed executable, and its parameters
+    file is installed in share/<pkg>/config."""
+    assert launch.read_text() == (SRC / 'hev_experiments' / 'launch' / 'hev_graph.launch.py').read_text()
+    from hev_experiments.launch_graph import launch_nodes
+    nodes = launch_nodes({})
+    assert {n.executable for n in nodes} >= {'plant_sim', 'style_recognizer', 'ecms_controller', 'hev_bag_record'}
     for n in nodes:
-        pkg, exe = n.get('pkg'), n.get('exec')
-        assert (inst / pkg / 'lib' / pkg / exe).is_file(), f'launch names {pkg}/{exe}, not installed'
-        for prm in n.findall('param'):
-            src = prm.get('from')
-            if src is None:
-                assert prm.get('name') and prm.get('value') is not None
-                continue
-            m = re.fullmatch(r'\$\(find-pkg-share (\w+)\)/(.+)', src)
-            assert m, src
-            path = inst / m[1] / 'share' / m[1] / m[2]
-            assert path.is_file(), f'launch names parameters file {src} -> {path}, not installed'
+        assert (inst / n.package / 'lib' / n.package / n.executable).is_file(), f'launch starts {n.package}/{n.executable}, not installed'
+        if '--params-file' in n.ros_arguments:
+            name = Path(n.ros_arguments[n.ros_arguments.index('--params-file') + 1]).name
+            path = inst / n.package / 'share' / n.package / 'config' / name
+            assert path.is_file(), f'launch names parameters file {name} -> {path}, not installed'
             import yaml
             doc = yaml.safe_load(path.read_text())
             assert 'ros__parameters' in doc['/**'], path
-        declared = {a.get('name') for a in root.findall('arg')}
-        used = set(re.findall(r'\$\(var (\w+)\)', launch.read_text()))
-        assert used <= declared, used - declared

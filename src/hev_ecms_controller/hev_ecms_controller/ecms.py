@@ -65,7 +65,7 @@ class EcmsResult(NamedTuple):
     t_motor: float                # motor torque command [N·m], > 0 motoring, < 0 generating
     t_friction_brake_wheel: float  # friction-brake torque at the wheels [N·m], >= 0
     engine_on: bool
-    mode: int                     # modes.IDLE … modes.REGEN_BRAKING
+    mode: int                     # an OperatingMode value (hev_msgs_py.data)
     ef: float                     # equivalence factor s in force
     fuel_rate_gps: float          # predicted engine fuel rate [g/s]
     battery_power_w: float        # predicted battery terminal power P_elec + P_aux [W], > 0 discharge

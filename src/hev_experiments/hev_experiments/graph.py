@@ -1,8 +1,8 @@
 """Run the node graph as separate processes, the way ``ros2 run`` would start them, and stop it cleanly.
 
 One GraphRun = plant_sim + style_recognizer + ecms_controller (+ hev_bag_record) on a private ROS_DOMAIN_ID:
-- every process gets the whole environment (the ROS wheels re-exec Python with LD_LIBRARY_PATH set; see
-  ROS_NOTES) plus the domain id, runs in its own session (so a terminal's Ctrl-C reaches only us, and we signal
+- every process gets the whole environment (the ROS wheels re-exec Python with LD_LIBRARY_PATH set, so a child
+  must inherit it) plus the domain id, runs in its own session (so a terminal's Ctrl-C reaches only us, and we signal
   children directly), and logs to ``<out>/logs/<node>.log``;
 - the plant waits (its ``wait_for_nodes`` parameter) until every other node's subscriptions are matched, so no
   step is lost at start-up; progress comes from the plant's own progress log lines, so watching costs no DDS
@@ -25,6 +25,33 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 PROGRESS_RE = re.compile(r'progress t=(?P<t>[0-9.]+)/(?P<total>[0-9.]+) s')
+
+
+def run_processes(domain_id: int) -> dict[int, str]:
+    """pid -> command line of the live processes a GraphRun started on ``domain_id`` (they carry HEV_RUN_ID in
+    their environment): for tests and benchmarks that prove nothing is left behind, or pick a node to kill."""
+    out = {}
+    for d in Path('/proc').iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            env = (d / 'environ').read_bytes().split(b'\0')
+            cmd = (d / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
+        except OSError:
+            continue
+        if f'ROS_DOMAIN_ID={domain_id}'.encode() in env and any(e.startswith(b'HEV_RUN_ID=') for e in env):
+            out[int(d.name)] = cmd
+    return out
+
+
+def last_progress(plant_log) -> float:
+    """The sim time of the last progress line in a plant log (PROGRESS_RE), or -1 if there is none yet."""
+    try:
+        text = Path(plant_log).read_text(errors='replace')
+    except OSError:
+        return -1.0
+    found = PROGRESS_RE.findall(text)
+    return float(found[-1][0]) if found else -1.0
 
 
 class GraphError(RuntimeError):
@@ -143,6 +170,10 @@ class NodeProcess:
 class GraphRun:
     """Start a set of node processes, follow the plant's progress, stop everything at the end."""
 
+    #: after a node died, the survivors keep running this long before they are stopped (``stop``): Fast DDS's
+    #: default writer heartbeat period (3 s), after which the transport has repaired what a recorder missed
+    SETTLE_S = 3.0
+
     def __init__(self, nodes: list[NodeProcess], main: str, domain_id: int, log_dir: Path,
                  progress=None, stall_timeout: float = 60.0, stop_timeout: float = 15.0):
         self.nodes = nodes
@@ -158,6 +189,7 @@ class GraphRun:
         self.peak_rss_mb: dict[str, float] = {}
         self.run_id = f'{os.getpid()}-{time.monotonic_ns()}'
         self.on_failure = None      # callable(message): told at once when the run fails, before the teardown
+        self._failed = False
 
     def env(self) -> dict:
         e = dict(os.environ)
@@ -212,16 +244,17 @@ class GraphRun:
                                      f' plant log tail:\n{main.log_tail()}')
                 time.sleep(0.05)
         except GraphError as exc:
+            self._failed = True
             if self.on_failure is not None:
                 self.on_failure(str(exc))
             raise
         finally:
-            self.stop()
+            self.stop(after_failure=self._failed)
         return wall
 
     def drain(self, timeout: float = 30.0):
         """After a successful run: stop the publishers first (each waits until its samples are acknowledged by
-        every subscriber, see hev_msgs_py.node_utils.run_node), then the draining nodes (the recorder), so the
+        every subscriber, see hev_node_base.node.run_node), then the draining nodes (the recorder), so the
         recorder has every message when it closes the bag."""
         for group in ([n for n in self.nodes if not n.drains], [n for n in self.nodes if n.drains]):
             for n in group:
@@ -230,13 +263,31 @@ class GraphRun:
             for n in group:
                 n.wait(max(0.1, deadline - time.monotonic()))
 
-    def stop(self):
-        """Tear down what still runs (after a failure or Ctrl-C; after a normal end ``drain`` already stopped all):
-        SIGTERM the publishers (each waits at most 1 s for acknowledgements, see node_utils.run_node), then SIGINT
-        the draining nodes (the recorder finalises its bag), each group with a deadline, SIGKILL what overstays.
-        Never leaves a process."""
-        for group, sig in (([n for n in self.nodes if not n.drains], signal.SIGTERM),
-                           ([n for n in self.nodes if n.drains], signal.SIGINT)):
+    def stop(self, after_failure: bool = True):
+        """Tear down what still runs (after a failure or Ctrl-C; after a normal end ``drain`` already stopped all),
+        publishers first, then the draining nodes (the recorder finalises its bag), each group with a deadline,
+        SIGKILL what overstays. Never leaves a process.
+
+        The recorder must first receive what the publishers sent: a sample the transport dropped on its way to a
+        starved recorder is sent again only on the writer's next heartbeat (Fast DDS: every 3 s), and a publisher
+        that exits before takes it along (measured: a Ctrl-C'd run's bag missed the last 467 pedal steps while
+        the plant exited "with unacknowledged samples"). So:
+
+        - Ctrl-C (``after_failure`` False; nobody died): the publishers get SIGINT and wait until every subscriber
+          acknowledged their samples (hev_node_base.node.run_node, at most 10 s); nothing is lost.
+        - after a node died: a dead subscriber never acknowledges (it stays matched until its lease expires), so
+          that wait would always run out; the publishers are left running ``SETTLE_S`` first — one heartbeat
+          period, long enough for the transport to repair what the live recorder is missing — and then get
+          SIGTERM (at most 1 s more for acknowledgements).
+        """
+        publishers = [n for n in self.nodes if not n.drains]
+        draining = [n for n in self.nodes if n.drains]
+        if after_failure and any(n.poll() is None for n in draining) and any(n.poll() is None for n in publishers):
+            end = time.monotonic() + self.SETTLE_S
+            while time.monotonic() < end and any(n.poll() is None for n in draining):
+                time.sleep(0.05)
+        for group, sig in ((publishers, signal.SIGTERM if after_failure else signal.SIGINT),
+                           (draining, signal.SIGINT)):
             for n in group:
                 n.signal(sig)
             deadline = time.monotonic() + self.stop_timeout

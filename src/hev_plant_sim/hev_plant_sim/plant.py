@@ -48,7 +48,8 @@ Every clip is done the way an ECU would do it (saturate to the physical limit, N
 REPORTED in ``PlantOutput.clip_flags`` (bit mask, :data:`CLIP_NAMES`) and counted in
 ``Plant.clip_counts``; nothing is clipped silently.
 
-Operating modes (:data:`MODE_NAMES`; from the torques actually applied, threshold 1e-6 N·m):
+Operating modes (``hev_msgs_py.data.OperatingMode``, the contract's classifier ``classify_mode`` -- the one the
+controller uses too -- on the torques actually applied, threshold 1e-6 N·m: an unused torque is exactly 0 here):
 HYBRID (T_e > 0, T_m > 0), DRIVING_CHARGING (T_e > 0, T_m < 0), ENGINE_ONLY (T_e > 0, T_m = 0),
 PURE_ELECTRIC (T_e <= 0, T_m > 0), REGEN_BRAKING (T_e <= 0, T_m < 0), else IDLE (standstill, coasting
 or friction braking only -- the paper counts five modes plus idle).
@@ -59,19 +60,15 @@ from __future__ import annotations
 
 import math
 
+from hev_msgs_py.data import classify_mode
 from hev_powertrain.errors import BatteryLimitError
 
 __all__ = ['Plant', 'PlantCommand', 'PlantOutput', 'PlantState', 'BatteryLimitError',
-           'IDLE', 'PURE_ELECTRIC', 'ENGINE_ONLY', 'DRIVING_CHARGING', 'HYBRID', 'REGEN_BRAKING',
-           'MODE_NAMES', 'CLIP_NAMES', 'describe_clip_flags',
+           'CLIP_NAMES', 'describe_clip_flags',
            'CLIP_NAN', 'CLIP_ENGINE_OFF_TORQUE', 'CLIP_ENGINE_MAX', 'CLIP_ENGINE_MIN',
            'CLIP_ENGINE_OVERSPEED', 'CLIP_MOTOR_MOTORING', 'CLIP_MOTOR_GENERATING',
            'CLIP_BATTERY_DISCHARGE', 'CLIP_BATTERY_CHARGE', 'CLIP_BRAKE_NEGATIVE',
            'REGEN_TO_FRICTION', 'MOTOR_OVERLOAD', 'SOC_OUTSIDE_WINDOW', 'CLIP_THROTTLE']
-
-# operating modes (values are part of the topic contract: IDLE=0 ... REGEN_BRAKING=5)
-IDLE, PURE_ELECTRIC, ENGINE_ONLY, DRIVING_CHARGING, HYBRID, REGEN_BRAKING = range(6)
-MODE_NAMES = ('IDLE', 'PURE_ELECTRIC', 'ENGINE_ONLY', 'DRIVING_CHARGING', 'HYBRID', 'REGEN_BRAKING')
 
 # clip / event flags (bit mask)
 CLIP_NAN = 1 << 0                 # a NaN/inf command field was replaced by 0 (engine_on: by False)
@@ -108,7 +105,8 @@ def describe_clip_flags(flags: int):
 
 
 class PlantCommand:
-    """What a controller asks of the plant for one step (PLAN.md contract).
+    """What a controller asks of the plant for one step (the torque command of the topic contract,
+    ``hev_msgs_py.data.TorqueCommand``, as the plant takes it).
 
     t_engine_Nm: engine brake torque at the clutch; t_motor_Nm: motor torque at the gearbox input
     (> 0 motoring, < 0 generating); t_friction_brake_wheel_Nm: friction brake torque at the wheels
@@ -192,7 +190,7 @@ class PlantOutput:
         self.soc = soc
         self.mech_brake_force = mech_brake_force     # N, friction force that acted on the moving bus
         self.mech_brake_energy = mech_brake_energy   # J, cumulative friction-brake energy
-        self.mode = mode                             # IDLE..REGEN_BRAKING
+        self.mode = mode                             # an OperatingMode value
         self.clip_flags = clip_flags                 # bit mask, see CLIP_NAMES
         self.engine_starts = engine_starts           # cumulative off -> on transitions
 
@@ -453,7 +451,7 @@ class Plant:
             self._count(flags)
         return PlantOutput(self._t, v_next, a, self._x, gear, gear_next, n_e, n_in, te, tm, tb, on, slip,
                            fr, self._fuel_g, i_b, u_b, p_b, p_m, soc_next, f_b_eff,
-                           self._e_brake, _mode(te, tm), flags, self._starts)
+                           self._e_brake, classify_mode(te, tm, on, _EPS_T), flags, self._starts)
 
     def _engine(self, te, n_in, flags):
         """The running engine below idle input speed (clutch slipping at idle), above its maximum speed (governor)
@@ -568,6 +566,7 @@ class Plant:
             if flags & (1 << b):
                 cc[CLIP_NAMES[1 << b]] += 1
 
+
 def _sanitize(te, tm, tb, on):
     """ECU input check: non-finite torques -> 0, a NaN engine_on -> False (flagged CLIP_NAN); other truthy values
     -> bool.  -> (te, tm, tb, on, flags)."""
@@ -589,13 +588,3 @@ def _sanitize(te, tm, tb, on):
             on = bool(on)
     return te, tm, tb, on, flags
 
-
-def _mode(te, tm):
-    """Operating mode from the torques actually applied (threshold _EPS_T)."""
-    if te > _EPS_T:
-        return HYBRID if tm > _EPS_T else (DRIVING_CHARGING if tm < -_EPS_T else ENGINE_ONLY)
-    if tm > _EPS_T:
-        return PURE_ELECTRIC
-    if tm < -_EPS_T:
-        return REGEN_BRAKING
-    return IDLE

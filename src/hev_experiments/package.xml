@@ -5,7 +5,7 @@
   <version>0.1.0</version>
   <description>Experiment runner of the HEV graph: hev-run (the three nodes + recorder in lockstep), hev-sweep (offline
   batch path), metrics (Eq. 32-33, Tables III-V), the dynamic-programming optimum, report and figures; hev-style-train / hev-style-eval (the recogniser's training data from the
-  closed loop); and the launch file of the graph.</description>
+  closed loop); hev-calibrate (plant and drivers fitted to Table III) and hev-ablation; and the launch file of the graph.</description>
   <maintainer email="maintainers@hev-aecms.invalid">HEV AECMS maintainers</maintainer>
   <license>Apache-2.0</license>
 

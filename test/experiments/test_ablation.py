@@ -60,7 +60,6 @@ def test_row_gain_and_claims():
     assert not A._row(A.Variant('x', 'y'), agg_more, drivers)['claim3']
 
 
-@pytest.mark.slow
 def test_run_ablation_reports_and_resumes(tmp_path):
     variants = [A.Variant('calibrated (shipped default)', 'nothing switched'),
                 A.Variant('no accessories (the paper)', 'body.aux_power = 0', {'body.aux_power': 0.0})]

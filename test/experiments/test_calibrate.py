@@ -39,6 +39,7 @@ def truth_metrics():
     return C.run_metrics((BASE, TRUTH, '', 'moderate-1', 'ccbc', 'ecms', 2.5, T_END))
 
 
+@pytest.mark.slow          # a least-squares fit: ~10 evaluations of the plant
 def test_recovers_a_synthetic_target_and_resumes_from_its_cache(tmp_path, truth_metrics, capsys):
     paper = {'soc_final': truth_metrics['soc_final'], 'xi_l_per_100km': truth_metrics['xi_l_per_100km']}
     cfg = _write_cfg(tmp_path, paper)

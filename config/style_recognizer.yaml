@@ -19,6 +19,9 @@
     # 'stamp': period boundaries from the message stamps (simulation time; deterministic in lockstep, default).
     # 'wall': the system clock closes periods (a timer at T/10) and a sample belongs to the period it is received in.
     time_source: stamp
+    # The plant's step [s] (its dt, 50 Hz): samples are joined only on this grid and in step order, so a forged or
+    # future-stamped sample can neither move the join forward nor evict the live sample (issue 14).
+    dt: 0.02
     # Nodes that must be matched on this node's outputs before it publishes (estimates are held back until
     # then), e.g. "ecms_controller,hev_bag_record"; '' = publish at once.
     wait_for_nodes: ''

@@ -55,7 +55,7 @@ def test_stamp_join_bounds_and_counts():
     assert j.add('a', 10**18, 0) is None                     # no reference before the first release: kept
     assert j.add('a', 10, 1) is None and j.add('b', 10, 2) == {'a': 1, 'b': 2}
     assert j.pending == 0                                     # 1e18 dropped (too far after the release)
-    assert j.dropped_by_reason == {'late': 0, 'incomplete': 1, 'ahead': 0, 'overflow': 0}
+    assert j.dropped_by_reason == {'late': 0, 'off-grid': 0, 'incomplete': 1, 'ahead': 0, 'overflow': 0}
     assert j.add('a', 10, 3) is None and j.dropped_by_reason['late'] == 1
     assert j.add('a', 111, 4) is None and j.dropped_by_reason['ahead'] == 1
     assert j.add('a', 110, 5) is None and j.pending == 1     # exactly at the window edge: kept
@@ -65,7 +65,7 @@ def test_stamp_join_bounds_and_counts():
     assert j.pending_high == 3
     assert j.add('a', 12, 'again') is None and j.duplicates == 1
     assert j.add('b', 13, 'b13') == {'a': 13, 'b': 'b13'}    # 12 (older) dropped, 110 (within 13 + 100) kept
-    assert j.dropped_by_reason == {'late': 1, 'incomplete': 2, 'ahead': 1, 'overflow': 1}
+    assert j.dropped_by_reason == {'late': 1, 'off-grid': 0, 'incomplete': 2, 'ahead': 1, 'overflow': 1}
     assert j.dropped == 5 and j.pending == 1
     assert j.new_rejections() == {'late': 1, 'incomplete': 2, 'ahead': 1, 'overflow': 1, 'duplicate': 1}
     assert j.new_rejections() == {}
@@ -122,3 +122,87 @@ def test_input_join_reads_joins_and_logs_every_rejection():
     assert j.join.dropped_by_reason['overflow'] == 2 and len(lines) == n_lines + 1
     assert 'more than 2 incomplete step sets: the oldest dropped' in lines[-1]
     assert log.counts == {'malformed /p': 1, 'late stamp': 1, 'ahead stamp': 1, 'overflow stamp': 2}
+
+
+# ---------------------------------------------------------------------------------------------------- issue 14
+def _lockstep_join(**kw):
+    kw.setdefault('first_ns', 0)
+    kw.setdefault('max_ahead_ns', DT)            # what the lockstep controller uses: the expected step only
+    return StampJoin(('p', 'o', 'b', 't'), step_ns=DT, in_order=True, **kw)
+
+
+def _set(j, stamp, value, topics=('p', 'o', 'b', 't')):
+    out = None
+    for t in topics:
+        got = j.add(t, stamp, (t, value))
+        out = got if got is not None else out
+    return out
+
+
+def test_a_forged_set_ahead_cannot_move_the_join():
+    """Case 2 of issue 14: four messages stamped 1 s ahead used to complete a set, move the join forward and make
+    every real step up to it 'late' (the lockstep run then died)."""
+    j = _lockstep_join()
+    assert _set(j, 0, 'real') == {t: (t, 'real') for t in 'pobt'}
+    assert _set(j, 50 * DT, 'forged') is None and j.dropped_by_reason['ahead'] == 4
+    assert j.last_released == 0 and j.expected_ns == DT and j.pending == 0
+    for k in range(1, 51):
+        assert _set(j, k * DT, 'real') == {t: (t, 'real') for t in 'pobt'}, k    # every real step, real records
+        assert j.take_ready() is None
+    assert j.last_released == 50 * DT and j.dropped == 4
+    # in order with a window (the recogniser, the realtime controller): the forged set waits for its step and
+    # every real step before it is released
+    w = StampJoin(('p', 'o', 'b', 't'), step_ns=DT, in_order=True, max_skip=5)
+    _set(w, 0, 'real')
+    assert _set(w, 50 * DT, 'forged') is None and w.last_released == 0
+    assert all(_set(w, k * DT, 'real') == {t: (t, 'real') for t in 'pobt'} for k in range(1, 50))
+    # the same without the trust boundary (the join the nodes had before): the forged set is released at once
+    old = StampJoin(('p', 'o', 'b', 't'))
+    _set(old, 0, 'real')
+    assert _set(old, 50 * DT, 'forged') is not None and old.last_released == 50 * DT
+
+
+def test_a_flood_of_future_stamps_never_evicts_the_live_step():
+    """Case 2, the flood: 5000 future-stamped pedal messages (distinct grid stamps inside the window, some off the
+    grid) used to evict the live step through 'drop the oldest'."""
+    j = StampJoin(('p', 'o', 'b', 't'), step_ns=DT, in_order=True, max_skip=5, max_pending=100)
+    _set(j, 0, 0)
+    j.add('o', DT, 'live o')                                      # the live step, incomplete
+    for i in range(5000):
+        j.add('p', DT * (2 + i % 400) + (i % 3 == 2) * 7, i)      # grid stamps 2..401 steps ahead, some off-grid
+    assert j.pending <= 100 and DT in j._pending                   # bounded, and the live step is still there
+    assert j.dropped_by_reason['off-grid'] == sum(1 for i in range(5000) if i % 3 == 2)
+    assert j.dropped_by_reason['overflow'] > 0
+    assert _set(j, DT, 'real', ('p', 'b', 't'))['o'] == 'live o'
+    assert j.last_released == DT
+    # lockstep: the flood is not even buffered
+    ls = _lockstep_join()
+    _set(ls, 0, 0)
+    for i in range(5000):
+        ls.add('p', DT * (2 + i % 400), i)
+    assert ls.pending == 0 and ls.dropped_by_reason['ahead'] == 5000
+
+
+def test_lockstep_starts_at_the_first_step_and_rejects_what_is_off_the_grid():
+    j = _lockstep_join()
+    assert _set(j, 10 ** 18, 'forged') is None and j.dropped_by_reason['ahead'] == 4    # before step 0 too
+    assert _set(j, DT, 'early') is None and j.dropped_by_reason['ahead'] == 8          # not step 0
+    assert _set(j, 0, 'real') is not None and j.take_ready() is None and j.last_released == 0
+    assert j.add('p', 2 * DT + 1, 'x') is None and j.dropped_by_reason['off-grid'] == 1
+    assert j.add('p', -DT, 'x') is None and j.dropped_by_reason['late'] == 1
+    # in order without a window: a set that completes early waits for step 0 and follows it
+    w = StampJoin(('p', 'o', 'b', 't'), step_ns=DT, in_order=True, first_ns=0)
+    assert _set(w, DT, 'early') is None and _set(w, 0, 'real') is not None
+    assert w.take_ready() == {t: (t, 'early') for t in 'pobt'} and w.take_ready() is None
+
+
+def test_realtime_gives_up_a_lost_step_after_max_skip_complete_sets():
+    j = StampJoin(('p', 'o'), step_ns=DT, in_order=True, max_skip=3)
+    assert _set(j, 0, 0, ('p', 'o'))                               # the first set of a run, whatever its stamp
+    j.add('p', DT, 'lost o')                                      # step 1 never completes
+    assert _set(j, 2 * DT, 2, ('p', 'o')) is None and _set(j, 3 * DT, 3, ('p', 'o')) is None
+    got = _set(j, 4 * DT, 4, ('p', 'o'))                           # the third complete set behind it
+    assert got['p'] == ('p', 2) and j.take_ready()['p'] == ('p', 3) and j.take_ready()['p'] == ('p', 4)
+    assert j.take_ready() is None and j.dropped_by_reason['incomplete'] == 1 and j.last_released == 4 * DT
+    with pytest.raises(ValueError, match='step_ns'):
+        StampJoin(('p',), in_order=True)

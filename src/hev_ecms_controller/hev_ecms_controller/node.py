@@ -15,8 +15,10 @@ controller to constant-EF ECMS until its estimates come back (``ControllerSync``
 
 Hostile or broken inputs (issue 9): a non-finite / out-of-range field is replaced by its last valid value
 (``safety.InputGuard``: the step is still answered); a message that breaks the contract's layout is dropped;
-stamps the join cannot use (repeated, past, more than 10 s ahead, a flood of incomplete stamps) are dropped with
-bounded memory (``hev_msgs_py.join``); a style estimate that is not a valid level (``ControllerSync``) is rejected.
+stamps the join cannot use (repeated, past, off the dt grid, more than 10 s ahead, a flood of incomplete stamps) are
+dropped with bounded memory (``hev_msgs_py.join``); the join acts only on the step it expects next (issue 14: a
+forged or future-stamped set waits in the buffer, where the plant's real records replace it, and can neither move
+the join forward nor evict the live step); a style estimate that is not a valid level (``ControllerSync``) is rejected.
 Every rejection is counted in ``rejections`` (per kind) and logged at once, then at most every 5 s per kind.
 """
 from __future__ import annotations
@@ -37,6 +39,11 @@ def _powertrain(raw):
     the last valid gear, so the step is still answered (int(round(nan/inf)) would raise)."""
     return cdr.powertrain(raw, nonfinite_gear=0.0)
 
+
+#: realtime: a step that does not complete while this many complete steps wait behind it is given up (a lost
+#: message); 5 steps = 0.1 s at 50 Hz, the plant's watchdog period (hev_plant_sim watchdog_s), so a lost message
+#: costs at most what the watchdog tolerates
+REALTIME_MAX_SKIP = 5
 
 #: the inputs of one step and their CDR readers (hev_msgs_py.cdr)
 _INPUTS = {T.PEDAL: cdr.pedal, T.ODOM: cdr.odom_motion, T.BATTERY: cdr.battery, T.POWERTRAIN: _powertrain}
@@ -63,7 +70,17 @@ class EcmsControllerNode(HevNode):
         self.send_cmd = self.contract_output(T.TORQUE_CMD)
         self.send_ef = self.contract_output(T.EQUIVALENCE_FACTOR)
         self.send_mode = self.contract_output(T.MODE)
-        self.join_inputs(_INPUTS, self._on_inputs, what='step')
+        # the trust boundary of the lockstep protocol: only the steps of the plant (stamps on its dt grid), in step
+        # order. Lockstep: only the step expected next, from step 0 (the plant publishes step k + 1 only after it
+        # has the answer to step k, so anything stamped later is not the plant's); realtime: sets ahead wait for
+        # their turn, a step REALTIME_MAX_SKIP complete sets wait behind is given up (a lost message)
+        dt_ns = int(round(self.params.dt * 1e9))
+        if s.time_mode == 'lockstep':
+            self.join_inputs(_INPUTS, self._on_inputs, what='step', step_ns=dt_ns, in_order=True, first_ns=0,
+                             max_ahead_ns=dt_ns)
+        else:
+            self.join_inputs(_INPUTS, self._on_inputs, what='step', step_ns=dt_ns, in_order=True,
+                             max_skip=REALTIME_MAX_SKIP)
         self.contract_subscription(T.STYLE_ESTIMATE, self._on_estimate)
         self.create_timer(0.05, self._on_timer)
         self.get_logger().info(f'strategy {self.params.strategy}, s0 = {self.core.s0:.4f} '

@@ -21,47 +21,82 @@ class StampJoin:
     the completed set (a dict topic -> record) when the last missing topic of that stamp arrives, else None.
     A second record of a topic for a stamp still pending replaces the first (counted in ``duplicates``).
 
+    **The step it expects next** (issue 14, the graph's trust boundary): with ``step_ns`` (the plant's step) a node
+    acts only on the steps of its plant, in order:
+
+    - a stamp off the step grid (not a multiple of ``step_ns``) is dropped (``off-grid``): no plant publishes it;
+    - ``in_order``: a complete set is released only when it is the NEXT step (``last_released + step_ns``; before the
+      first release ``first_ns`` if given, else whatever completes first); a complete set further ahead waits in the
+      buffer (released, in order, when its step comes; real records arriving before that replace what a forger put
+      there). A forged or future-stamped set therefore cannot move the join forward. ``max_skip``: when that many
+      complete sets wait behind an expected step that does not complete, that step is given up (``incomplete``: a
+      lost message in realtime; None = never);
+    - lockstep (the plant publishes step k + 1 only after it has the answer to step k): ``max_ahead_ns = step_ns``,
+      so only the expected step itself is accepted at all and everything stamped later is ``ahead``;
+    - when the buffer is full, the pending set FARTHEST ahead is dropped (``overflow``), never the expected step:
+      after the first release every stamp in the buffer is on the grid and after the expected one, so a flood of
+      future stamps costs only its own records. (Before the first release, without ``first_ns``, there is no
+      expected step and the OLDEST goes, as without ``step_ns``: a flood of stamps below the first real one would
+      otherwise block it for good.)
+
     Memory stays bounded whatever the publishers send (issue 9, hostile publishers); every record or set that is
     not released is counted in ``dropped`` and, by reason, in ``dropped_by_reason``:
 
     - ``late``: a record for a stamp <= the last released one (a duplicate of an answered step, a stamp from the
       past); sets are released in stamp order only.
-    - ``incomplete``: pending sets older than a set that completes (a lost message: that step can never
+    - ``off-grid``: see above (only with ``step_ns``).
+    - ``incomplete``: pending sets older than a set that is released (a lost message: that step can never
       complete), and pending sets more than ``max_ahead_ns`` after it (see ``ahead``).
     - ``ahead``: a record stamped more than ``max_ahead_ns`` after the last released stamp (a far-future stamp,
       e.g. 1e18 ns or a wall-clock stamp on a sim-time graph). Released, it would make every later in-time set
       ``late``. Default 10 s: a lockstep plant is one step (0.02 s) ahead of the last released set, a realtime
       one a few steps; 10 s also covers one input topic lagging the others by seconds (a starved recorder's bag),
       and bounds what one bad-but-complete set can cost: 10 s of dropped inputs. Before the first release there
-      is no reference time, so the first complete set is taken as it is. ``max_ahead_ns=None``: no window (an
-      offline reader of a trusted recording may prefer that to dropping data after a jump in time).
-    - ``overflow``: more than ``max_pending`` incomplete sets: the OLDEST is dropped. Default 1000 sets (20 s of
-      50 Hz steps; 0.5 MB measured with tracemalloc for three of four records each): a lockstep node never has
-      more than two incomplete sets, so only a flood of distinct stamps inside the ``ahead`` window reaches it.
-      Why the oldest: newer data is the one still completing, and dropping the newest instead would let a flood
-      of never-completing stamps below the next real step block every later set for good.
+      is no reference time, so the first complete set is taken as it is (``first_ns``: only that stamp). 
+      ``max_ahead_ns=None``: no window (an offline reader of a trusted recording may prefer that to dropping data
+      after a jump in time).
+    - ``overflow``: more than ``max_pending`` incomplete sets (see above for which one goes). Default 1000 sets
+      (20 s of 50 Hz steps; 0.5 MB measured with tracemalloc for three of four records each): a lockstep node never
+      has more than two incomplete sets, so only a flood of distinct stamps inside the ``ahead`` window reaches it
+      (with ``step_ns``, the 10 s window holds only 500 grid stamps: it is never reached after the first release).
 
     ``pending`` is the current number of incomplete sets, ``pending_high`` the most there ever were.
     """
 
     __slots__ = ('topics', '_pending', 'last_released', 'dropped', 'dropped_by_reason', 'duplicates',
-                 'max_pending', 'max_ahead_ns', '_limit', 'pending_high', '_reported')
+                 'max_pending', 'max_ahead_ns', '_limit', 'pending_high', '_reported', 'step_ns', 'in_order',
+                 'max_skip', 'first_ns', '_ready', '_n_topics')
 
     #: defaults of the bounds (see the class docstring for why these values)
     MAX_PENDING = 1000
     MAX_AHEAD_NS = 10_000_000_000
-    REASONS = ('late', 'incomplete', 'ahead', 'overflow')
+    REASONS = ('late', 'off-grid', 'incomplete', 'ahead', 'overflow')
 
-    def __init__(self, topics, max_pending: int = MAX_PENDING, max_ahead_ns: int | None = MAX_AHEAD_NS):
+    def __init__(self, topics, max_pending: int = MAX_PENDING, max_ahead_ns: int | None = MAX_AHEAD_NS,
+                 step_ns: int | None = None, in_order: bool = False, max_skip: int | None = None,
+                 first_ns: int | None = None):
         self.topics = tuple(topics)
         if int(max_pending) < 1 or (max_ahead_ns is not None and int(max_ahead_ns) < 0):
             raise ValueError(f'StampJoin: max_pending {max_pending!r} must be >= 1 and max_ahead_ns '
                              f'{max_ahead_ns!r} >= 0 (or None: no window)')
+        if step_ns is not None and int(step_ns) < 1 or (in_order or first_ns is not None) and step_ns is None:
+            raise ValueError(f'StampJoin: step_ns {step_ns!r} must be >= 1 ns (and is needed for in_order / '
+                             'first_ns)')
+        if max_skip is not None and int(max_skip) < 1:
+            raise ValueError(f'StampJoin: max_skip {max_skip!r} must be >= 1 (or None: never skip)')
         self.max_pending = int(max_pending)
         self.max_ahead_ns = None if max_ahead_ns is None else int(max_ahead_ns)
+        self.step_ns = None if step_ns is None else int(step_ns)
+        self.in_order = bool(in_order)
+        self.max_skip = None if max_skip is None else int(max_skip)
+        self.first_ns = None if first_ns is None else int(first_ns)
+        self._n_topics = len(self.topics)
         self._pending: dict[int, dict] = {}
+        self._ready: list[dict] = []       # in_order: sets released by the same add(), after the one it returned
         self.last_released = -1
         self._limit = None                 # newest stamp accepted: last_released + max_ahead_ns (None: no release yet)
+        if self.first_ns is not None and self.max_ahead_ns is not None:     # the window ends where it would after
+            self._limit = self.first_ns + max(0, self.max_ahead_ns - self.step_ns)   # the step before first_ns
         self.dropped = 0
         self.dropped_by_reason = dict.fromkeys(self.REASONS, 0)
         self.duplicates = 0
@@ -71,6 +106,15 @@ class StampJoin:
     @property
     def pending(self) -> int:
         return len(self._pending)
+
+    @property
+    def expected_ns(self) -> int | None:
+        """The stamp of the next step the join will release (None: no step grid, or no reference yet)."""
+        if self.step_ns is None:
+            return None
+        if self.last_released >= 0:
+            return self.last_released + self.step_ns
+        return self.first_ns
 
     def new_rejections(self) -> dict:
         """{reason: count} of the drops (and 'duplicate' replacements) since the previous call, for a node's log."""
@@ -83,9 +127,18 @@ class StampJoin:
         self.dropped += n
         self.dropped_by_reason[reason] += n
 
+    def take_ready(self):
+        """``in_order``: the next set released by the last ``add`` besides the one it returned (the steps that were
+        complete and waiting behind it), else None. Call until None after every ``add`` that returned a set."""
+        return self._ready.pop(0) if self._ready else None
+
     def add(self, topic: str, stamp: int, record):
         if stamp <= self.last_released:
             self._drop('late')
+            return None
+        step = self.step_ns
+        if step is not None and stamp % step:
+            self._drop('off-grid')
             return None
         if self._limit is not None and stamp > self._limit:
             self._drop('ahead')
@@ -93,21 +146,31 @@ class StampJoin:
         pending = self._pending
         slot = pending.get(stamp)
         if slot is None:
+            if self.first_ns is not None and self.last_released < 0 and stamp < self.first_ns:
+                self._drop('late')                 # before the first step of the run
+                return None
             slot = pending[stamp] = {}
             if len(pending) > self.max_pending:
-                oldest = min(pending)
-                del pending[oldest]
+                # the expected step is never the one to go: with a grid and a reference, the farthest ahead goes
+                victim = max(pending) if step is not None and self.expected_ns is not None else min(pending)
+                del pending[victim]
                 self._drop('overflow')
-                if oldest == stamp:
+                if victim == stamp:
                     return None
             if len(pending) > self.pending_high:
                 self.pending_high = len(pending)
         elif topic in slot:
             self.duplicates += 1
         slot[topic] = record
-        if len(slot) < len(self.topics):
+        if len(slot) < self._n_topics:
             return None
-        del pending[stamp]
+        if not self.in_order:
+            return self._release(stamp)
+        return self._release_in_order()
+
+    def _release(self, stamp: int):
+        pending = self._pending
+        slot = pending.pop(stamp)
         self.last_released = stamp
         if self.max_ahead_ns is not None:
             self._limit = stamp + self.max_ahead_ns
@@ -122,6 +185,31 @@ class StampJoin:
             if old or far:
                 self._drop('incomplete', len(old) + len(far))
         return slot
+
+    def _release_in_order(self):
+        """Release the expected step and every complete step right behind it; give up an expected step that
+        ``max_skip`` complete sets wait behind."""
+        pending, n = self._pending, self._n_topics
+        out = []
+        while True:
+            nxt = self.expected_ns
+            if nxt is None:
+                nxt = min((s for s, v in pending.items() if len(v) == n), default=None)   # the first set of a run
+            else:
+                if len(pending.get(nxt, ())) < n:
+                    if self.max_skip is None:
+                        break
+                    done = sorted(s for s, v in pending.items() if len(v) == n)
+                    if len(done) < self.max_skip:
+                        break
+                    nxt = done[0]                  # give up the steps before it (dropped as incomplete)
+            if nxt is None or len(pending.get(nxt, ())) < n:
+                break
+            out.append(self._release(nxt))
+        if not out:
+            return None
+        self._ready.extend(out[1:])
+        return out[0]
 
 
 class RejectionLog:
@@ -163,9 +251,11 @@ class RejectionLog:
 #: recogniser's sample); ``{ahead_s}`` and ``{pending}`` are the join's bounds
 JOIN_WHY = {
     'late': 'stamped at or before the last joined {what} (a repeated or past stamp)',
+    'off-grid': 'stamped off the step grid (not a multiple of the plant step {step_s:g} s)',
     'incomplete': 'incomplete {what} set(s) given up (older than a joined {what}, or too far after it)',
     'ahead': 'stamped more than {ahead_s:g} s after the last joined {what}',
-    'overflow': 'more than {pending} incomplete {what} sets: the oldest dropped',
+    'overflow': ('more than {pending} incomplete {what} sets: the oldest dropped (on a step grid the one farthest '
+                 'ahead, never the expected {what})'),
     'duplicate': 'a second message of a topic for a stamp still pending (it replaces the first)',
 }
 
@@ -181,7 +271,9 @@ class InputJoin:
     Every rejection is counted and logged through ``rejections`` (a RejectionLog), each kind throttled on its own:
     ``malformed <topic>`` (the message breaks the contract's layout; counted in ``malformed``) and
     ``<reason> stamp`` for each StampJoin drop reason (see ``JOIN_WHY``). ``what`` names a joined set in the log
-    ('step', 'sample'); further keyword arguments go to StampJoin (its bounds).
+    ('step', 'sample'); further keyword arguments go to StampJoin (its bounds, and ``step_ns`` / ``in_order`` /
+    ``max_skip`` / ``first_ns``: act only on the step expected next). After an ``add`` that returned a set, call
+    ``take_ready`` until None (``in_order``: the steps that were waiting behind it).
     """
 
     __slots__ = ('readers', 'join', 'rejections', 'what', 'malformed', '_why', '_seen')
@@ -194,7 +286,8 @@ class InputJoin:
         self.malformed = 0
         j = self.join
         ahead_s = (j.max_ahead_ns if j.max_ahead_ns is not None else 0) / 1e9
-        self._why = {k: v.format(what=what, ahead_s=ahead_s, pending=j.max_pending) for k, v in JOIN_WHY.items()}
+        self._why = {k: v.format(what=what, ahead_s=ahead_s, pending=j.max_pending, step_s=(j.step_ns or 0) / 1e9)
+                     for k, v in JOIN_WHY.items()}
         self._seen = 0                        # dropped + duplicates already logged
 
     def add(self, topic: str, raw):
@@ -212,6 +305,10 @@ class InputJoin:
                                 f'last joined {self.what} {join.last_released} ns', n)
             self._seen = join.dropped + join.duplicates
         return done
+
+    def take_ready(self):
+        """The next further set released by the last ``add`` (``StampJoin.take_ready``), else None."""
+        return self.join.take_ready()
 
     @property
     def last_released(self) -> int:

@@ -142,18 +142,22 @@ class HevNode(Node):
         self._contract_subs[topic] = sub
         return sub
 
-    def join_inputs(self, readers: dict, on_set: Callable[[dict], None], what: str = 'step') -> InputJoin:
+    def join_inputs(self, readers: dict, on_set: Callable[[dict], None], what: str = 'step',
+                    **join_kwargs) -> InputJoin:
         """Subscribe to every topic of ``readers`` ({topic: hev_msgs_py.cdr reader}) as serialized messages, join
-        them by stamp and call ``on_set({topic: record})`` for each complete set; rejections (malformed messages,
-        stamps the join cannot use) are logged per kind. Serialized + the cdr readers: rclpy's deserializer costs
-        20-80 us per message, on the lockstep's critical path; the readers give the same records for 2-9 us."""
-        join = self.inputs = InputJoin(readers, self.rejections, what)
-        add = join.add
+        them by stamp and call ``on_set({topic: record})`` for each complete set, in stamp order; rejections
+        (malformed messages, stamps the join cannot use) are logged per kind. ``join_kwargs``: the StampJoin's
+        bounds and which step it expects next (``hev_msgs_py.join.StampJoin``: ``step_ns``, ``in_order``, ...).
+        Serialized + the cdr readers: rclpy's deserializer costs 20-80 us per message, on the lockstep's critical
+        path; the readers give the same records for 2-9 us."""
+        join = self.inputs = InputJoin(readers, self.rejections, what, **join_kwargs)
+        add, more = join.add, join.take_ready
 
         def on_message(topic, raw):
             done = add(topic, raw)
-            if done is not None:
+            while done is not None:
                 on_set(done)
+                done = more()
         for topic in readers:
             self.contract_subscription(topic, lambda raw, t=topic: on_message(t, raw), raw=True)
         return join

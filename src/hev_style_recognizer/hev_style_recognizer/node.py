@@ -29,6 +29,9 @@ from .tracker import StyleTracker
 _INPUTS = {T.PEDAL: cdr.pedal, T.ACCEL: cdr.accel_motion, T.ODOM: cdr.odom_motion}
 #: wall time source: the timer that closes periods ticks at T/10, so a level is late by at most T/10
 _WALL_TICKS_PER_PERIOD = 10
+#: a sample that does not complete while this many complete samples wait behind it is given up (a lost message;
+#: with reliable keep-all topics a sample behind an incomplete one cannot complete otherwise): 5 = 0.1 s at 50 Hz
+MAX_SKIP = 5
 #: estimates held back while outputs are unmatched (wait_for_nodes); 1000 periods = 16 min at T = 1 s
 _MAX_PENDING = 1000
 
@@ -49,7 +52,10 @@ class StyleRecognizerNode(HevNode):
         self.published = 0
         self.send_level = self.contract_output(T.STYLE_LEVEL)
         self.send_estimate = self.contract_output(T.STYLE_ESTIMATE)
-        self.join_inputs(_INPUTS, self._on_sample, what='sample')
+        # only the plant's steps (its dt grid), in order: a forged or future-stamped sample cannot move the join
+        # forward or evict the live one (hev_msgs_py.join); a step MAX_SKIP complete samples wait behind is given up
+        self.join_inputs(_INPUTS, self._on_sample, what='sample', step_ns=int(round(s.dt * 1e9)), in_order=True,
+                         max_skip=MAX_SKIP)
         self._wall_clock = None
         if s.time_source == 'wall':
             self._wall_clock = Clock(clock_type=ClockType.SYSTEM_TIME)

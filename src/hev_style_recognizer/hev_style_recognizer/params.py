@@ -25,4 +25,6 @@ PARAMS = (
             "comma-separated feature list; '' = the model's (a list must equal the model's)"),
     P.Param('time_source', 'stamp', P.choice(TIME_SOURCES),
             "'stamp' (message stamps, sim time) | 'wall' (system clock, receipt time)"),
+    P.Param('dt', 0.02, P.number(1e-4, 1.0, unit='s'),
+            "the plant's step [s]: samples are joined only on this grid, in step order (the plant's dt)"),
 )

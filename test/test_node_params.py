@@ -73,7 +73,9 @@ def test_every_row_of_every_table_accepts_its_default():
     for node, table in TABLES.items():
         for p in (*BASE_PARAMS, *table):
             assert p.validate(p.default, node) == p.default, (node, p.name)
-            assert p.read_only and p.description, (node, p.name)
+            # read-only but the controller's tuning (issue 14, case 8)
+            tunable = node == 'ecms_controller' and p.name in ecms_config.TUNABLE_PARAMS
+            assert p.read_only != tunable and p.description, (node, p.name)
 
 
 def test_each_node_declares_its_table_and_nothing_else(ros):
@@ -86,7 +88,7 @@ def test_each_node_declares_its_table_and_nothing_else(ros):
         n = ros.add(cls(context=ros.context))
         declared = set(n.list_parameters([], 0).names)
         assert declared == {p.name for p in (*BASE_PARAMS, *TABLES[node])} | set(RCLPY_PARAMS), node
-        assert all(n.describe_parameter(p.name).read_only for p in TABLES[node])
+        assert all(n.describe_parameter(p.name).read_only == p.read_only for p in TABLES[node])
         assert n.publishes_cdr          # rmw_fastrtps here: the CDR path is the one every graph test runs
     plain = ros.add(PlantSimNode(context=ros.context, parameter_overrides=[Parameter('publish_cdr', value=False)]))
     assert not plain.publishes_cdr

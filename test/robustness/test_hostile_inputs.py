@@ -237,12 +237,15 @@ class Counters:
 
 
 class Scenario:
-    """Drives the phases: stamps k * DT from k = 1 on, every complete set published for the first time is
-    recorded in ``complete`` (the controller must answer exactly those), bad messages counted per phase."""
+    """Drives the phases: stamps k * DT from k = 0 (lockstep) or 1 on, every complete set published for the first time is
+    recorded in ``complete`` (the controller must answer exactly those), bad messages counted per phase.
+    ``lockstep``: each step waits for its answer, as the plant does (a lockstep controller acts only on the step
+    it expects next: a set published before the previous one is answered is not the plant's)."""
 
-    def __init__(self, g, bad, mon, ctrl=None, rec=None):
+    def __init__(self, g, bad, mon, ctrl=None, rec=None, lockstep=False):
         self.g, self.bad, self.mon, self.ctrl, self.rec = g, bad, mon, ctrl, rec
-        self.k = 1
+        self.lockstep = lockstep
+        self.k = 0 if lockstep else 1         # lockstep starts at step 0, as the plant; realtime stamp 0 = safe
         self.complete = []
         self.bad_msgs = {}
         self.counters = Counters(ctrl, rec)
@@ -255,6 +258,8 @@ class Scenario:
         self.k += 1
         self.bad.set(stamp, **over)
         self.complete.append(stamp)
+        if self.lockstep:
+            self.g.spin_until(lambda: stamp in self.mon.cmd_stamps, 60.0, f'the answer to step {stamp} ns')
         return stamp
 
     def count_bad(self, phase, n):
@@ -373,19 +378,25 @@ def run_hostile_phases(sc: Scenario, in_process: bool, lockstep: bool):
         bad.one(T.PEDAL, base + 1000 * i)
     sc.count_bad('flood', n_flood)
     if in_process:
-        want = n_flood - StampJoin.MAX_PENDING
-        g.spin_until(lambda: (sc.ctrl.join.dropped_by_reason['overflow'] >= sc._snap['ctrl join overflow']
-                              + want and sc.rec.join.dropped_by_reason['overflow']
-                              >= sc._snap['rec join overflow'] + want), 30.0, 'the flood to be joined')
+        g.spin_until(lambda: (sc.ctrl.join.dropped_by_reason['off-grid'] >= sc._snap['ctrl join off-grid']
+                              + n_flood and sc.rec.join.dropped_by_reason['off-grid']
+                              >= sc._snap['rec join off-grid'] + n_flood), 30.0, 'the flood to be joined')
         info['pending_after_flood'] = (sc.ctrl.join.pending, sc.rec.join.pending)
         info['pending_high'] = (sc.ctrl.join.pending_high, sc.rec.join.pending_high)
     sc.sync('flood', timeout=30.0)
 
-    # --- burst: 3000 complete valid sets 200 us apart (100x the step rate), from a thread, as fast as it can
+    # --- burst: 3000 complete valid sets of consecutive steps, from a thread, as fast as it can (100x the step rate
+    # and more). Realtime: the next steps, every one answered; lockstep: a plant sends no step before it has the
+    # answer to the one before, so a burst is never its own: steps beyond the recogniser's window too, all 'ahead'
+    # (a burst of the very next steps is the join's unit test, test/msgs/test_join.py)
     n_burst = 3000
-    stamps = [sc.k * DT + i * (DT // 100) for i in range(n_burst)]
-    sc.k += n_burst // 100 + 1
-    sc.complete.extend(stamps)
+    first = sc.k + (StampJoin.MAX_AHEAD_NS // DT + 1 if lockstep else 0)
+    stamps = [(first + i) * DT for i in range(n_burst)]
+    if lockstep:
+        sc.count_bad('burst', 5 * n_burst)
+    else:
+        sc.k += n_burst
+        sc.complete.extend(stamps)
 
     def burst():
         for st in stamps:
@@ -562,7 +573,7 @@ def test_hostile_publishers_in_process(ros, time_mode):
                      and mon.rosout.get_publisher_count() >= 4, 20.0, 'discovery')
         # a shorter log throttle than the 5 s default, so that the test (a few seconds) sees kinds logged again
         ctrl.rejections.throttle_s = rec.rejections.throttle_s = THROTTLE_TEST_S
-        sc = Scenario(g, bad, mon, ctrl, rec)
+        sc = Scenario(g, bad, mon, ctrl, rec, lockstep=lockstep)
         info = run_hostile_phases(sc, in_process=True, lockstep=lockstep)
         g.spin_until(lambda: mon.rejection_lines('ecms_controller') == {k: v for k, v in ctrl.rejections.logged.items()}
                      and mon.rejection_lines('style_recognizer') == dict(rec.rejections.logged), 10.0,
@@ -599,21 +610,23 @@ def test_hostile_publishers_in_process(ros, time_mode):
         assert dup.get('ctrl guard speed', 0) <= dup.get('ctrl join late', 0)
         assert set(dup) <= {'ctrl join late', 'ctrl join duplicate', 'rec join late', 'rec join duplicate',
                             'ctrl guard speed', 'rec drop non-finite'}, dup
-        assert d['future'] == {'ctrl join ahead': 3 * 4 + 4, 'rec join ahead': 3 * 3 + 2}
+        # complete sets at 1e18 ns beyond the window; 1e18 + 7, 2**60, window + 1 ns, the largest stamp: off the grid
+        assert d['future'] == {'ctrl join ahead': 3 * 4, 'ctrl join off-grid': 4, 'rec join ahead': 3 * 3,
+                               'rec join off-grid': 2}
         over = StampJoin.MAX_PENDING
-        # 3000 - 1000 evicted by the flood itself, one more by the marker's first record, the rest given up when
-        # the marker completes
-        assert d['flood'] == {'ctrl join overflow': 3000 - over + 1, 'ctrl join incomplete': over - 1,
-                              'rec join overflow': 3000 - over + 1, 'rec join incomplete': over - 1}
-        assert d['burst'] == {}
+        # the flood's stamps are off the plant's step grid: dropped at once, never buffered
+        assert d['flood'] == {'ctrl join off-grid': 3000, 'rec join off-grid': 3000}
+        # lockstep: the burst of the next 3000 steps is not the plant's (it waits for each answer): 'ahead'
+        assert d['burst'] == ({'ctrl join ahead': 3000 * 4, 'rec join ahead': 3000 * 3} if lockstep else {})
         assert d['malformed'] == {'ctrl malformed': 15, 'rec malformed': 5}
         assert d['estimates'] == {'ctrl estimates': info['estimates_expected_rejected']}
         assert d['live'] == {}
 
         # --- memory: the buffers stay below their documented bounds
-        assert info['pending_after_flood'] == (over, over)
-        assert max(info['pending_high']) == over
+        assert max(info['pending_after_flood']) <= 1
         assert ctrl.join.pending_high <= over and rec.join.pending_high <= over
+        if lockstep:
+            assert ctrl.join.pending_high == 1        # the expected step only
         assert len(ctrl.sync.estimates) <= StampJoin.MAX_AHEAD_NS // ctrl.sync.period_ns + 3
         assert len(ctrl.sync.ready) == 0 and ctrl.join.pending <= 2 and rec.join.pending <= 2
 
@@ -652,10 +665,10 @@ def test_hostile_publishers_in_process(ros, time_mode):
 
         # --- every rejection logged, throttled per kind
         req_ctrl = [f'{f} input' for f in CTRL_FIELDS] + [
-            'late stamp', 'ahead stamp', 'overflow stamp', 'incomplete stamp', f'malformed {T.PEDAL}',
+            'late stamp', 'ahead stamp', 'off-grid stamp', f'malformed {T.PEDAL}',
             f'malformed {T.POWERTRAIN}', 'style estimate'] + (['style estimate stamp'] if lockstep else [])
-        req_rec = ['non-finite sample', 'out-of-range sample', 'late stamp', 'ahead stamp', 'overflow stamp',
-                   'incomplete stamp', f'malformed {T.PEDAL}']
+        req_rec = ['non-finite sample', 'out-of-range sample', 'late stamp', 'ahead stamp', 'off-grid stamp',
+                   f'malformed {T.PEDAL}']
         check_logs(mon.rejection_lines('ecms_controller'), ctrl.rejections.counts, ctrl.rejections.logged,
                    req_ctrl, elapsed, 'ecms_controller', throttle_s=THROTTLE_TEST_S)
         check_logs(mon.rejection_lines('style_recognizer'), rec.rejections.counts, rec.rejections.logged,
@@ -692,7 +705,7 @@ def test_hostile_publishers_controller_process(ros, tmp_path):
         g.spin_until(lambda: proc.poll() is None and all(bad.pubs[t].get_subscription_count() >= 1 for t in topics)
                      and mon.rosout.get_publisher_count() >= 3
                      and mon.count_publishers(T.TORQUE_CMD) >= 1, 30.0, 'the controller process')
-        sc = Scenario(g, bad, mon)
+        sc = Scenario(g, bad, mon, lockstep=True)
         for _ in range(100):
             sc.step()
         g.spin_until(lambda: sc.complete[-1] in mon.cmd_stamps and mon.efs, 30.0, 'the first answers')
@@ -724,7 +737,7 @@ def test_hostile_publishers_controller_process(ros, tmp_path):
         # memory: 3000 flood stamps + 3000 burst sets + thousands of bad messages cost no unbounded growth
         assert rss1 - rss0 < 64 * 1024, (rss0, rss1)
         required = [f'{f} input' for f in CTRL_FIELDS] + [
-            'late stamp', 'ahead stamp', 'overflow stamp', 'incomplete stamp', f'malformed {T.PEDAL}',
+            'late stamp', 'ahead stamp', 'off-grid stamp', f'malformed {T.PEDAL}',
             f'malformed {T.POWERTRAIN}', 'style estimate', 'style estimate stamp']
         check_logs(lines, None, None, required, elapsed, 'ecms_controller (process)', sum(sc.bad_msgs.values()))
     finally:

@@ -1,4 +1,5 @@
-"""``hev_bag_record``: record contract topics into a rosbag2 MCAP bag; ``Recorder`` for in-process use.
+"""``hev_bag_record``: record contract topics (and /parameter_events) into a rosbag2 MCAP bag; ``Recorder`` for
+in-process use.
 
     hev_bag_record -o runs/bag1 [--topics /hev/vehicle/odom ...] [--overwrite] [--duration S]
                    [--idle-timeout S] [--drain-timeout S] [--custom-data KEY=VALUE ...]
@@ -98,6 +99,29 @@ def recording_qos(q):
     return q
 
 
+#: recorded besides the contract (by default, or named in --topics): every node's parameter changes
+#: (rcl_interfaces/ParameterEvent, header stamp first), so a run with a live ``ros2 param set`` (the controller's
+#: tuning) says in its bag what changed and when (the event's receive time orders it among the commands)
+PARAMETER_EVENTS = '/parameter_events'
+
+
+def _parameter_events():
+    """(message class, QoS profile) of /parameter_events: rclpy's own profile (reliable, keep last 1000)."""
+    from rcl_interfaces.msg import ParameterEvent
+    from rclpy.qos import qos_profile_parameter_events
+    return ParameterEvent, qos_profile_parameter_events
+
+
+def _topic_info(name: str):
+    """The bag's TopicInfo of a recorded topic: the contract's, or /parameter_events with rclpy's profile."""
+    if name != PARAMETER_EVENTS:
+        return contract_topics([name])[0]
+    from hev_msgs_py.qos import qos_to_bag_dict
+
+    from .bag_writer import TopicInfo
+    return TopicInfo.of((name, 'rcl_interfaces/msg/ParameterEvent', [qos_to_bag_dict(_parameter_events()[1])], ''))
+
+
 class Recorder:
     """Records ``topics`` (default DEFAULT_RECORD_TOPICS) seen by ``node`` into ``out`` (a path or a BagWriter).
 
@@ -113,14 +137,15 @@ class Recorder:
         from rclpy.clock import Clock, ClockType
 
         from hev_msgs_py.qos import qos_for
-        names = list(T.DEFAULT_RECORD_TOPICS if topics is None else topics)
+        names = list(T.DEFAULT_RECORD_TOPICS + (PARAMETER_EVENTS,) if topics is None else topics)
         for n in names:
-            if n not in T.TOPICS:
-                raise BagError(f'topic {n!r} is not in the hev_msgs_py contract; known: {", ".join(T.TOPICS)}')
+            if n not in T.TOPICS and n != PARAMETER_EVENTS:
+                raise BagError(f'topic {n!r} is not in the hev_msgs_py contract; known: {", ".join(T.TOPICS)} '
+                               f'(and {PARAMETER_EVENTS})')
         self.node = node
         custom = {str(k): str(v) for k, v in (custom_data or {}).items()}
         # custom data goes into the rosbag2 record written at open too: a killed recorder's bag keeps it
-        self.writer = out if isinstance(out, BagWriter) else BagWriter(out, contract_topics(names),
+        self.writer = out if isinstance(out, BagWriter) else BagWriter(out, [_topic_info(n) for n in names],
                                                                       overwrite=overwrite, custom_data=custom,
                                                                       **writer_kw)
         self.writer.custom_data.update(custom)
@@ -132,10 +157,13 @@ class Recorder:
         self._logged: dict[tuple[str, str], float] = {}
         self._subs = []
         for n in names:
-            spec = T.spec(n)
-            cid = self.writer.add_topic(next(t for t in contract_topics([n])))
-            self._subs.append(node.create_subscription(spec.msg_class(), n, self._callback(cid, n, stamp_offset(n)),
-                                                       recording_qos(qos_for(n)), raw=True))
+            cid = self.writer.add_topic(_topic_info(n))
+            if n == PARAMETER_EVENTS:
+                msg_class, qos, stamped = _parameter_events()[0], _parameter_events()[1], True
+            else:
+                msg_class, qos, stamped = T.spec(n).msg_class(), qos_for(n), stamp_offset(n)
+            self._subs.append(node.create_subscription(msg_class, n, self._callback(cid, n, stamped),
+                                                       recording_qos(qos), raw=True))
         self._timer = node.create_timer(flush_period_s, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.closed = False
 
@@ -256,7 +284,8 @@ def parse_custom_data(items) -> dict:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='hev_bag_record', description=__doc__.split('\n\n')[0])
     p.add_argument('-o', '--output', required=True, help='bag directory to create')
-    p.add_argument('--topics', nargs='+', default=None, help='contract topics (default: all of the contract)')
+    p.add_argument('--topics', nargs='+', default=None,
+                   help=f'contract topics or {PARAMETER_EVENTS} (default: all of the contract and {PARAMETER_EVENTS})')
     p.add_argument('--overwrite', action='store_true', help='replace an existing bag directory')
     p.add_argument('--duration', type=finite_float, default=None, help='stop after this many seconds (wall clock)')
     p.add_argument('--idle-timeout', type=finite_float, default=None,

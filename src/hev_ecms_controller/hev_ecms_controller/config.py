@@ -35,6 +35,11 @@ NODE_PARAMS = (
             'realtime watchdog: inputs older than this -> safe command'),
 )
 
+#: the core's parameters a running controller accepts (``ros2 param set``): the equivalence factor's tuning of
+#: Eq. 29-30 (s0, lambda, k, SoC_r), validated like at start-up and applied from the next step answered; every
+#: other parameter shapes the run (vehicle, time mode, step, strategy, optimiser grid) and is read-only
+TUNABLE_PARAMS = ('s0', 'lambda_style', 'k_soc', 'soc_ref')
+
 #: keys of the params file that the ROS node (not the core) consumes; load_params accepts and ignores them
 NODE_KEYS = base_param_names() + tuple(p.name for p in NODE_PARAMS)
 
@@ -136,8 +141,25 @@ def node_params() -> tuple:
     its check)."""
     core = EcmsParams()
     return NODE_PARAMS + tuple(P.Param(f.name, getattr(core, f.name), CHECKS[f.name],
-                                       f'EcmsParams.{f.name} (config/ecms_controller.yaml documents it)')
+                                       f'EcmsParams.{f.name} (config/ecms_controller.yaml documents it)'
+                                       + ('; may be set while the node runs' if f.name in TUNABLE_PARAMS else ''),
+                                       read_only=f.name not in TUNABLE_PARAMS)
                                for f in dataclasses.fields(EcmsParams))
+
+
+def retuned(params: 'EcmsParams', changes: dict, source: str) -> 'EcmsParams':
+    """``params`` with the TUNABLE_PARAMS of ``changes`` ({name: value}) replaced, each checked like at start-up
+    and the whole validated; EcmsConfigError naming ``source``, the key, the value and what is allowed (a key that
+    is not tunable included)."""
+    kw = {}
+    for key, value in changes.items():
+        if key not in TUNABLE_PARAMS:
+            raise EcmsConfigError(source, key, value, f'a parameter that may change at run time: '
+                                  f'{", ".join(TUNABLE_PARAMS)} (the others are read-only)')
+        kw[key] = _checked(source, key, value)
+    new = dataclasses.replace(params, **kw)
+    new.validate(source)
+    return new
 
 
 def default_params_path(config_dir=None):

@@ -44,13 +44,14 @@ start penalty (g) added to the engine-on cost while the engine is off, amortised
 demand cannot be met with the engine off (drivability), a stop when the input speed leaves the engine's
 speed range (the engine cannot run clutched below idle).
 """
+import dataclasses
 import math
 from typing import NamedTuple
 
 import numpy as np
 
 from . import modes
-from .config import EcmsParams
+from .config import TUNABLE_PARAMS, EcmsParams
 from .regen import regen_delta, regen_split
 from .safety import InputGuard
 from .strategies import derive_s0, make_strategy
@@ -188,13 +189,8 @@ class EcmsController:
         # the driveline itself so its efficiency convention in the braking direction is respected.
         self._k_brake = [0.0] + [abs(float(dl.wheel_torque(-1.0, g))) for g in range(1, self.n_gears + 1)]
         self.q_lhv = float(p.q_lhv_j_per_g) if p.q_lhv_j_per_g > 0 else float(eng.fuel_lhv_j_per_g)
-        if p.s0 > 0:
-            self.s0, self.s0_info = float(p.s0), {'source': 'params'}
-        else:
-            self.s0, self.s0_info = derive_s0(vehicle, self.q_lhv)
-            self.s0_info['source'] = 'derived (Eq. 29 constant part)'
-        self.strategy = make_strategy(p.strategy, self.s0, p.lambda_style, p.k_soc, p.soc_ref,
-                                      p.ef_min, p.ef_max)
+        self._s0_derived = None
+        self._tune(p)
         self.style_regen = (p.strategy in ('aecms_style', 'aecms_style_soc')) if p.style_regen == 'auto' \
             else (p.style_regen == 'on')
         self._launch_relief = bool(p.launch_below_soc_min)
@@ -206,6 +202,31 @@ class EcmsController:
                                 p.soc_ref)
         self.internal_warnings = 0
         self.reset()
+
+    def _tune(self, p):
+        """s0 (given, or derived once: Eq. 29 constant part) and the EF strategy of ``p`` (Eq. 29-30)."""
+        if p.s0 > 0:
+            self.s0, self.s0_info = float(p.s0), {'source': 'params'}
+        else:
+            if self._s0_derived is None:
+                self._s0_derived = derive_s0(self.vehicle, self.q_lhv)
+            self.s0, info = self._s0_derived
+            self.s0_info = dict(info, source='derived (Eq. 29 constant part)')
+        self.strategy = make_strategy(p.strategy, self.s0, p.lambda_style, p.k_soc, p.soc_ref,
+                                      p.ef_min, p.ef_max)
+
+    def retune(self, params):
+        """Use ``params`` from the next step on: only the equivalence factor's tuning (``config.TUNABLE_PARAMS``:
+        s0, lambda_style, k_soc, soc_ref) may differ from the current params (ValueError otherwise); validated as
+        at construction. The engine state, the style level and the counters carry on."""
+        params.validate('<EcmsParams>')
+        other = [f.name for f in dataclasses.fields(params)
+                 if f.name not in TUNABLE_PARAMS and getattr(params, f.name) != getattr(self.params, f.name)]
+        if other:
+            raise ValueError(f'EcmsController.retune: {", ".join(other)} cannot change at run time (only '
+                             f'{", ".join(TUNABLE_PARAMS)})')
+        self._tune(params)
+        self.params = params
 
     # ------------------------------------------------------------------ state
     def reset(self, engine_on=False):

@@ -13,6 +13,11 @@ level; past ``input_max_age_s`` without a joined input set the timer publishes t
 traction, no motor torque, friction brake as last demanded). A recogniser that stops or dies degrades the
 controller to constant-EF ECMS until its estimates come back (``ControllerSync``).
 
+Parameters: the structural ones (vehicle, time mode, step, strategy, ...) are read-only; the equivalence factor's
+tuning (``config.TUNABLE_PARAMS``: s0, lambda_style, k_soc, soc_ref) may be set while the node runs
+(``ros2 param set /ecms_controller lambda_style 0.3``): checked like at start-up, applied from the next step
+answered, logged; the recorder keeps /parameter_events, so the bag says what changed and when.
+
 Hostile or broken inputs (issue 9): a non-finite / out-of-range field is replaced by its last valid value
 (``safety.InputGuard``: the step is still answered); a message that breaks the contract's layout is dropped;
 stamps the join cannot use (repeated, past, off the dt grid, more than 10 s ahead, a flood of incomplete stamps) are
@@ -23,13 +28,15 @@ Every rejection is counted in ``rejections`` (per kind) and logged at once, then
 """
 from __future__ import annotations
 
+from rcl_interfaces.msg import SetParametersResult
+
 from hev_msgs_py import cdr
 from hev_msgs_py import convert as C
 from hev_msgs_py import topics as T
 from hev_msgs_py.data import TorqueCommand
 from hev_node_base.node import HevNode, run_node
 
-from .config import EcmsParams, node_params
+from .config import TUNABLE_PARAMS, EcmsParams, node_params, retuned
 from .ecms import EcmsController
 from .sync import ControllerSync
 
@@ -83,8 +90,35 @@ class EcmsControllerNode(HevNode):
                              max_skip=REALTIME_MAX_SKIP)
         self.contract_subscription(T.STYLE_ESTIMATE, self._on_estimate)
         self.create_timer(0.05, self._on_timer)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.retunes = []                 # (stamp of the last step answered before, {name: (old, new)}) per change
         self.get_logger().info(f'strategy {self.params.strategy}, s0 = {self.core.s0:.4f} '
                                f'({self.core.s0_info.get("source")}), {self.time_mode}')
+
+    # ------------------------------------------------------------------ parameters
+    def _on_set_parameters(self, params):
+        """``ros2 param set`` on a running controller: the tuning parameters (``TUNABLE_PARAMS``) are checked like at
+        start-up and applied from the next step answered (logged, with the last step answered before; recorded
+        in the bag as /parameter_events); a bad value is refused with the project's one-line reason. (rclpy
+        refuses every read-only parameter before this callback: "Trying to set a read-only parameter".)"""
+        changes = {p.name: p.value for p in params if p.name in TUNABLE_PARAMS}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            new = retuned(self.params, changes, f'{self.get_name()} parameters')
+            self.core.retune(new)
+        except ValueError as exc:                 # EcmsConfigError is a ValueError
+            self.get_logger().warning(f'refused parameter change: {exc}')
+            return SetParametersResult(successful=False, reason=str(exc))
+        diff = {k: (getattr(self.params, k), getattr(new, k)) for k in changes
+                if getattr(self.params, k) != getattr(new, k)}
+        self.params = new
+        last = self.inputs.last_released
+        self.retunes.append((last, diff))
+        self.get_logger().info(
+            'parameters ' + ', '.join(f'{k} {a!r} -> {b!r}' for k, (a, b) in diff.items())
+            + f' (s0 = {self.core.s0:.4f}): in force from the first step after t={max(last, 0) / 1e9:.2f} s')
+        return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ inputs
     def _on_inputs(self, s: dict):

@@ -29,8 +29,9 @@ class StampJoin:
       first release ``first_ns`` if given, else whatever completes first); a complete set further ahead waits in the
       buffer (released, in order, when its step comes; real records arriving before that replace what a forger put
       there). A forged or future-stamped set therefore cannot move the join forward. ``max_skip``: when that many
-      complete sets wait behind an expected step that does not complete, that step is given up (``incomplete``: a
-      lost message in realtime; None = never);
+      complete sets wait behind an expected step that has begun to arrive but does not complete, that step is given
+      up (``incomplete``: a lost message in realtime; None = never; a step of which nothing arrived is never skipped,
+      so sets forged ahead of it cannot make the join jump);
     - lockstep (the plant publishes step k + 1 only after it has the answer to step k): ``max_ahead_ns = step_ns``,
       so only the expected step itself is accepted at all and everything stamped later is ``ahead``;
     - when the buffer is full, the pending set FARTHEST ahead is dropped (``overflow``), never the expected step:
@@ -196,8 +197,9 @@ class StampJoin:
             if nxt is None:
                 nxt = min((s for s, v in pending.items() if len(v) == n), default=None)   # the first set of a run
             else:
-                if len(pending.get(nxt, ())) < n:
-                    if self.max_skip is None:
+                have = len(pending.get(nxt, ()))
+                if have < n:
+                    if self.max_skip is None or not have:     # only a step that began to arrive is given up
                         break
                     done = sorted(s for s, v in pending.items() if len(v) == n)
                     if len(done) < self.max_skip:

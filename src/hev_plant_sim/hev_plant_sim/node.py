@@ -13,6 +13,11 @@ that its process died) — a dead controller never hangs the run.
 command (no engine or motor torque, friction brake as the pedal demands) and logs once when commands are older
 than ``watchdog_s``.
 
+Commands are taken only for the steps this plant expects (issue 14): lockstep, the pending step (or the next one,
+kept in one slot); realtime, a step published within ``watchdog_s`` and not older than the last command taken.
+Repeated, replayed, future-stamped and malformed commands are refused, counted in ``rejections`` and logged (at
+once, then at most every 5 s per kind): a flood of them costs log lines and CPU, never a step.
+
 Both modes end at the end of the cycle (or ``t_end``, or the end of the pedal trace with ``driver: bag``, see
 ``bag_driver``): the final state is published, a summary logged, exit 0.
 Progress lines ``progress t=<sim>/<total> s`` are logged every ``progress_every_s`` of sim time (hev-run reads
@@ -29,6 +34,10 @@ from hev_node_base.node import HevNode, run_node
 
 from .loop import PlantLoop
 from .params import PARAMS, check_soc0, make_driver
+
+#: realtime: a command answers a step published at most this long ago [s] (or watchdog_s if longer). A controller
+#: lags the plant by a few steps; 1 s = 50 steps covers a starved one, and bounds how old a replayed command can be
+REALTIME_MAX_LAG_S = 1.0
 
 #: published every step, the controller's inputs first (it is on the critical path of lockstep), then the rest
 _STATE_TOPICS = (T.PEDAL, T.ODOM, T.BATTERY, T.POWERTRAIN, T.ACCEL, T.PLANT_DIAGNOSTICS)
@@ -61,6 +70,9 @@ class PlantSimNode(HevNode):
         self._latest_cmd: TorqueCommand | None = None
         self._latest_cmd_wall = None
         self._safe = False
+        self._next_cmd: TorqueCommand | None = None     # lockstep: an answer to the next step that came early
+        self._cmd_floor_ns = -1                         # realtime: stamp of the newest accepted command
+        self._max_lag_ns = int(round(max(s.watchdog_s, REALTIME_MAX_LAG_S) * 1e9))
         if self.time_mode == 'lockstep':
             self.create_timer(0.02, self._lockstep_timer)
         else:
@@ -135,14 +147,36 @@ class PlantSimNode(HevNode):
         try:
             cmd = cdr.command(msg)
         except ValueError as exc:           # a command that breaks the contract's layout (ContractError included)
-            self.get_logger().error(str(exc), throttle_duration_sec=5.0)
+            self.rejections('malformed command', str(exc))
             return
+        if self.exit_code is not None:
+            return
+        stamp, now = cmd.stamp_ns, self.loop.stamp_ns
         if self.time_mode == 'realtime':
-            self._latest_cmd, self._latest_cmd_wall = cmd, time.monotonic()
+            # the answer to a step this plant published at most REALTIME_MAX_LAG_S ago, and not older than the
+            # newest one taken (no replay, no future stamp): anything else cannot keep the plant off its safe command
+            if now - self._max_lag_ns <= stamp <= now and stamp >= self._cmd_floor_ns:
+                self._latest_cmd, self._latest_cmd_wall = cmd, time.monotonic()
+                self._cmd_floor_ns = stamp
+            else:
+                self._reject_command(stamp, f'expected the answer to a step in [{now - self._max_lag_ns}, {now}] '
+                                     f'ns not older than the last one taken ({self._cmd_floor_ns} ns)')
             return
-        if not self._started or self.exit_code is not None or cmd.stamp_ns != self.loop.stamp_ns:
-            return                          # a stale or duplicate answer: lockstep takes only the pending step
-        self._advance(cmd)
+        # lockstep: the answer to the pending step, or to the next one (a controller that answered a set of the
+        # next step before this plant published it: kept, one slot); every other stamp is refused
+        if self._started and stamp == now:
+            self._advance(cmd)
+            while (self.exit_code is None and self._next_cmd is not None
+                   and self._next_cmd.stamp_ns == self.loop.stamp_ns):
+                nxt, self._next_cmd = self._next_cmd, None
+                self._advance(nxt)
+        elif self._started and stamp == now + self.loop.dt_ns:
+            self._next_cmd = cmd
+        else:
+            self._reject_command(stamp, f'expected the answer to step {self.loop.k} ({now} ns) or the next one')
+
+    def _reject_command(self, stamp, expected):
+        self.rejections('command stamp', f'torque command stamped {stamp} ns: {expected}')
 
     def _advance(self, cmd):
         """Apply the command to the pending step, then publish the next state (or finish at the end)."""

@@ -23,6 +23,8 @@ import time
 
 import pytest
 
+from waits import spin_progress  # noqa: E402 - test/ is on sys.path (pytest rootdir conftest)
+
 # Domain ids 0..101 are safe on Linux for any participant count. Each test gets a different one, offset by the pid
 # so that two pytest processes running side by side are unlikely to share one (or from --ros-domain-id).
 _DOMAIN_IDS = itertools.count((os.getpid() * 7) % 80)
@@ -86,13 +88,12 @@ class RosTestEnv:
     def node(self, name: str, **kwargs):
         return self.add(self.rclpy.create_node(name, context=self.context, **kwargs))
 
-    def spin_until(self, predicate, timeout: float = 10.0, what: str = 'condition'):
-        """Spin until predicate() is true; raise TimeoutError after ``timeout`` seconds of wall time."""
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.05)
+    def spin_until(self, predicate, timeout: float = 10.0, what: str = 'condition', progress=None):
+        """Spin until predicate() is true; raise TimeoutError after ``timeout`` seconds of wall time, or, with
+        ``progress`` (a callable whose value changes as the awaited work advances: a step count, a message count),
+        after ``timeout`` seconds WITHOUT progress (capped at PROGRESS_CAP x timeout in all), so that a loaded
+        machine that is slow but advancing never fails (issue 14 case 10)."""
+        spin_progress(lambda: self.executor.spin_once(timeout_sec=0.05), predicate, timeout, what, progress)
 
     def spin_for(self, seconds: float):
         deadline = time.monotonic() + seconds

@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 from bag_helpers import STEP_NS, WALL0, script
+from waits import spin_progress
 from hev_bag_tools import BagReader, BagWriter, TopicInfo
 from hev_bag_tools.inproc import write_bag
 from hev_msgs_py import convert as C
@@ -90,10 +91,9 @@ def run_lockstep_in_process(bag, plant_params: dict, ecms_params: dict, domain_i
         ex = SingleThreadedExecutor(context=ctx)
         for n in nodes:
             ex.add_node(n)
-        deadline = time.monotonic() + timeout_s
-        while plant.exit_code is None:
-            assert time.monotonic() < deadline, f'lockstep run did not finish within {timeout_s} s'
-            ex.spin_once(timeout_sec=0.05)
+        # on progress (issue 14 case 10): fails only when the plant makes no step for timeout_s
+        spin_progress(lambda: ex.spin_once(timeout_sec=0.05), lambda: plant.exit_code is not None, timeout_s,
+                      'the lockstep run to finish', progress=lambda: plant.loop.k)
         assert plant.exit_code == 0, plant.exit_message
         # the controller answers the final observation after the plant finished: drain until the recorder is idle
         deadline, last, quiet_since = time.monotonic() + 10.0, -1, time.monotonic()

@@ -10,6 +10,7 @@ from rclpy.parameter import Parameter
 from hev_msgs_py import convert as C
 from hev_msgs_py import topics as T
 from hev_msgs_py.qos import qos_for
+from waits import spin_progress
 
 #: topic -> reader of a received message into its record (scalars for the scalar topics)
 READERS = {
@@ -59,27 +60,24 @@ def wait_matched(ros, pubs_with_counts, timeout=20.0):
 
 def run_plant(ros, plant, timeout, executor=None):
     """Add the (lockstep) plant to the executor, spin until it finishes; returns the wall time. Fails with the
-    plant's own exit message if it ends with a non-zero code or not within ``timeout``."""
+    plant's own exit message if it ends with a non-zero code, or when it makes no step for ``timeout`` s (a
+    loaded machine that is slow but advancing never fails: issue 14 case 10; conftest.PROGRESS_CAP caps it)."""
     ros.add(plant) if executor is None else executor.add_node(plant)
     ex = executor if executor is not None else ros.executor
     t0 = time.monotonic()
-    deadline = t0 + timeout
-    while plant.exit_code is None:
-        if time.monotonic() > deadline:
-            raise TimeoutError(f'plant_sim did not finish within {timeout:.0f} s (at step {plant.loop.k} of '
-                               f'{plant.loop.n_steps})')
-        ex.spin_once(timeout_sec=0.05)
+    try:
+        spin_progress(lambda: ex.spin_once(timeout_sec=0.05), lambda: plant.exit_code is not None, timeout,
+                      'plant_sim to finish', progress=lambda: plant.loop.k)
+    except TimeoutError as exc:
+        raise TimeoutError(f'{exc} (at step {plant.loop.k} of {plant.loop.n_steps})') from None
     wall = time.monotonic() - t0
     assert plant.exit_code == 0, f'plant_sim exit {plant.exit_code}: {plant.exit_message}'
     return wall
 
 
-def spin_ex_until(ex, predicate, timeout, what):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
-        ex.spin_once(timeout_sec=0.05)
+def spin_ex_until(ex, predicate, timeout, what, progress=None):
+    """conftest.spin_progress on executor ``ex`` (``progress``: the timeout is then a stall timeout)."""
+    spin_progress(lambda: ex.spin_once(timeout_sec=0.05), predicate, timeout, what, progress)
 
 
 def stamps(records) -> list[int]:
@@ -105,8 +103,8 @@ class LockstepGraph:
         self.ex.add_node(node)
         return node
 
-    def spin_until(self, predicate, timeout, what):
-        spin_ex_until(self.ex, predicate, timeout, what)
+    def spin_until(self, predicate, timeout, what, progress=None):
+        spin_ex_until(self.ex, predicate, timeout, what, progress)
 
     def spin_for(self, seconds):
         deadline = time.monotonic() + seconds

@@ -28,6 +28,10 @@ from integration_helpers import overrides
 
 BIN = Path(sys.executable).parent
 COMMAND_TIMEOUT_S = 3.0
+STEP_NS = 20_000_000
+#: realtime: the steps after the kill that may still carry the last command (the watchdog period and the commands
+#: in flight at the kill): 50 steps = 1 s of sim time, ten times the 0.1 s watchdog
+SETTLE_STEPS = 50
 
 
 def _start_controller(ros, tmp_path, **params) -> tuple[subprocess.Popen, Path]:
@@ -85,24 +89,30 @@ def test_realtime_plant_applies_the_safe_command_when_the_controller_is_killed(r
     states = []
     mon = ros.node('death_monitor')
     mon.create_subscription(T.spec(T.POWERTRAIN).msg_class(), T.POWERTRAIN,
-                            lambda m: states.append((time.monotonic(), C.powertrain_from_msg(m))), qos_for(T.POWERTRAIN))
+                            lambda m: states.append(C.powertrain_from_msg(m)), qos_for(T.POWERTRAIN))
     try:
         # the CCBC from 40 s: the bus drives (the first 30 s are standstill, where every command is near zero)
         plant = ros.add(PlantSimNode(context=ros.context, parameter_overrides=overrides(
             time_mode='realtime', t_end=120.0, watchdog_s=0.1)))
         ros.spin_until(lambda: plant.cmd_sub.get_publisher_count() >= 1, 40.0,
                        f'the controller (log: {log.read_text()[-2000:]})')
-        ros.spin_until(lambda: any(s.engine_torque > 1.0 or abs(s.motor_torque) > 1.0 for _, s in states), 90.0,
+        ros.spin_until(lambda: any(s.engine_torque > 1.0 or abs(s.motor_torque) > 1.0 for s in states), 90.0,
                        'commands with torque')
         _kill(proc)
-        t_kill = time.monotonic()
-        ros.spin_for(3.0)
+        # by stamps, not receipt times (issue 14 case 10): the states of the steps from 1 s of sim time after the
+        # step pending at the kill on (the watchdog is 0.1 s; a realtime step is 0.02 s of wall time or more, so
+        # 50 steps are more than the watchdog on any machine), 50 of them (the plant keeps running)
+        late_from = plant.loop.stamp_ns + SETTLE_STEPS * STEP_NS
+
+        def late():
+            return [s for s in states if s.stamp_ns > late_from]
+        ros.spin_until(lambda: len(late()) >= 50 or plant.exit_code is not None, 120.0,
+                       '50 plant steps after the kill')
         assert plant.exit_code is None, plant.exit_message     # realtime keeps going
     finally:
         _kill(proc)
         ros.spin_for(0.3)
-    late = [s for t, s in states if t > t_kill + 1.0]
-    assert len(late) >= 50                                     # ~2 s at 50 Hz, still publishing
-    assert all(s.engine_torque == 0.0 and s.motor_torque == 0.0 for s in late), late[:5]
+    assert len(late()) >= 50
+    assert all(s.engine_torque == 0.0 and s.motor_torque == 0.0 for s in late()), late()[:5]
     safe = [m for m in logs if 'safe command' in m]
     assert len(safe) == 1, logs

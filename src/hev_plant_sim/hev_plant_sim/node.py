@@ -15,7 +15,7 @@ than ``watchdog_s``.
 
 Commands are taken only for the steps this plant expects (issue 14): lockstep, the pending step (or the next one,
 kept in one slot); realtime, a step published within ``watchdog_s`` and not older than the last command taken.
-Repeated, replayed, future-stamped and malformed commands are refused, counted in ``rejections`` and logged (at
+Repeated, replayed, future-stamped, non-finite and malformed commands are refused, counted in ``rejections`` and logged (at
 once, then at most every 5 s per kind): a flood of them costs log lines and CPU, never a step.
 
 Both modes end at the end of the cycle (or ``t_end``, or the end of the pedal trace with ``driver: bag``, see
@@ -25,6 +25,7 @@ them).
 """
 from __future__ import annotations
 
+import math
 import time
 
 from hev_msgs_py import cdr
@@ -150,6 +151,10 @@ class PlantSimNode(HevNode):
             self.rejections('malformed command', str(exc))
             return
         if self.exit_code is not None:
+            return
+        if not all(math.isfinite(x) for x in (cmd.engine_torque, cmd.motor_torque, cmd.friction_brake_torque)):
+            self.rejections('non-finite command', f'torque command stamped {cmd.stamp_ns} ns: engine '
+                            f'{cmd.engine_torque!r}, motor {cmd.motor_torque!r}, brake {cmd.friction_brake_torque!r}')
             return
         stamp, now = cmd.stamp_ns, self.loop.stamp_ns
         if self.time_mode == 'realtime':

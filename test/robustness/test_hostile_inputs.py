@@ -52,6 +52,7 @@ from hev_msgs_py.join import StampJoin
 from hev_msgs_py.qos import qos_for
 from hev_powertrain.config import load_vehicle
 from hev_style_recognizer.node import StyleRecognizerNode
+from waits import spin_progress
 
 MS = 1_000_000
 S = 1_000_000_000
@@ -186,12 +187,9 @@ class Graph:
         self.ex.add_node(node)
         return node
 
-    def spin_until(self, pred, timeout, what):
-        deadline = time.monotonic() + timeout
-        while not pred():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'timed out after {timeout:.0f} s waiting for {what}')
-            self.ex.spin_once(timeout_sec=0.02)
+    def spin_until(self, pred, timeout, what, progress=None):
+        """``progress``: the timeout is a stall timeout (test/waits.py)."""
+        spin_progress(lambda: self.ex.spin_once(timeout_sec=0.02), pred, timeout, what, progress)
 
     def spin_for(self, seconds):
         deadline = time.monotonic() + seconds
@@ -270,7 +268,7 @@ class Scenario:
         the counter deltas of the phase."""
         m = self.step()
         self.g.spin_until(lambda: m in self.mon.cmd_stamps and (self.rec is None or self.rec.join.last_released >= m),
-                          timeout, f'the marker step after phase {phase!r}')
+                          timeout, f'the marker step after phase {phase!r}', progress=lambda: len(self.mon.cmds))
         now = self.counters.take()
         self.deltas[phase] = {k: v - self._snap.get(k, 0) for k, v in now.items() if v != self._snap.get(k, 0)}
         self._snap = now
@@ -577,7 +575,7 @@ def test_hostile_publishers_in_process(ros, time_mode):
         info = run_hostile_phases(sc, in_process=True, lockstep=lockstep)
         g.spin_until(lambda: mon.rejection_lines('ecms_controller') == {k: v for k, v in ctrl.rejections.logged.items()}
                      and mon.rejection_lines('style_recognizer') == dict(rec.rejections.logged), 10.0,
-                     'the rejection log lines on /rosout')
+                     'the rejection log lines on /rosout', progress=lambda: len(mon.logs))
         elapsed = time.monotonic() - t_start
         d = sc.deltas
         print(f'{time_mode}: {bad.sent} messages sent, bad per phase {sc.bad_msgs}, {len(mon.cmds)} commands; '

@@ -130,9 +130,8 @@ def test_lockstep_recogniser_gone_degrades_without_waiting(ros):
     rig.style.destroy_node()
     ros.nodes.remove(rig.style)
     ros.spin_until(lambda: rig.ctrl.count_publishers(T.STYLE_ESTIMATE) == 0, 10.0, 'the publisher to vanish')
-    t0 = time.monotonic()
     efs = [rig.step() for _ in range(100)]
-    assert time.monotonic() - t0 < 25.0                # not one 30 s wait
+    assert rig.ctrl.sync.style_timeouts == 0           # not one 30 s wait ran out: it saw the publisher gone
     assert all(e == pytest.approx(_ef(0)) for e in efs)
     assert rig.ctrl.sync.style_degraded and rig.ctrl.sync.degradations == 1
     ros.spin_for(0.3)

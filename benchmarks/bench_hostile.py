@@ -56,21 +56,28 @@ def bench_mode(mode: str, out: Path, count: int, rate: float, domain_id: int) ->
         pedal = sorted(set(steps['pedal']))
         holes = sum(1 for a, b in zip(pedal, pedal[1:]) if b - a != 20_000_000)
         res.update(steps=len(pedal), unanswered=len(unanswered(steps)), holes=holes,
-                   answered_twice=sum(1 for c in steps['cmds'].values() if len(c) > 1),
+                   # (realtime: the controller's watchdog safe commands carry stamp 0 by design)
+                   answered_twice=sum(1 for st, c in steps['cmds'].items() if len(c) > 1
+                                      and not (mode == 'realtime' and st == 0)),
                    bad_commands=bad_commands(steps['cmds']), forged_recorded=steps['forged_recorded'])
         res['lost_steps'] = res['unanswered'] + holes + (0 if r['error'] is None else 1)
     else:
         res.update(lost_steps=None, bad_commands=None)
     if rep:
         res['attack_window_s'] = round(rep['t_last'] - rep['t_first'], 2)
-        res['rss_growth_mb'] = {k: round(v, 2) for k, v in rss_growth_mb(r['rss'], rep['t_first']).items()}
+        # from the last sample before the attack to the largest one until 5 s after it (the backlog drained); the
+        # whole run too (a lockstep plant's and recorder's memory also grows with the run itself)
+        res['rss_growth_mb'] = {k: round(v, 2) for k, v in rss_growth_mb(r['rss'], rep['t_first'],
+                                                                           rep['t_last'] + 5.0).items()}
+        res['rss_growth_run_mb'] = {k: round(v, 2) for k, v in rss_growth_mb(r['rss'], rep['t_first']).items()}
     res['rss'] = {k: [(round(t - (rep.get('t_first') or 0), 2), kb) for t, kb in v] for k, v in r['rss'].items()}
     if mode == 'realtime' and rep:
         eps = safe_episodes(r['logs'] / 'plant_sim.log')
         res['safe_episodes'] = [(round(a - rep['t_first'], 3), None if b is None else round(b - rep['t_first'], 3))
                                 for a, b in eps]
+        # episodes that began before the attack stopped or within 1 s after it (its backlog), and ended after it
         stuck = [(b if b is not None else float('inf')) - rep['t_last'] for a, b in eps
-                 if a <= rep['t_last'] + WATCHDOG_S and (b is None or b > rep['t_last'])]
+                 if a <= rep['t_last'] + 1.0 and (b is None or b > rep['t_last'])]
         res['safe_after_attack_s'] = round(max(stuck), 3) if stuck else 0.0
     return res
 

@@ -150,12 +150,13 @@ def test_a_forged_set_ahead_cannot_move_the_join():
         assert _set(j, k * DT, 'real') == {t: (t, 'real') for t in 'pobt'}, k    # every real step, real records
         assert j.take_ready() is None
     assert j.last_released == 50 * DT and j.dropped == 4
-    # in order with a window (the recogniser, the realtime controller): the forged set waits for its step and
-    # every real step before it is released
+    # with a window (the recogniser, the realtime controller): it is not each topic's next record, so it is not
+    # even buffered, and every real step before it is released with the real records
     w = StampJoin(('p', 'o', 'b', 't'), step_ns=DT, in_order=True, max_skip=5)
     _set(w, 0, 'real')
-    assert _set(w, 50 * DT, 'forged') is None and w.last_released == 0
-    assert all(_set(w, k * DT, 'real') == {t: (t, 'real') for t in 'pobt'} for k in range(1, 50))
+    assert _set(w, 50 * DT, 'forged') is None and w.last_released == 0 and w.pending == 0
+    assert w.dropped_by_reason['ahead'] == 4
+    assert all(_set(w, k * DT, 'real') == {t: (t, 'real') for t in 'pobt'} for k in range(1, 51))
     # the same without the trust boundary (the join the nodes had before): the forged set is released at once
     old = StampJoin(('p', 'o', 'b', 't'))
     _set(old, 0, 'real')
@@ -163,18 +164,27 @@ def test_a_forged_set_ahead_cannot_move_the_join():
 
 
 def test_a_flood_of_future_stamps_never_evicts_the_live_step():
-    """Case 2, the flood: 5000 future-stamped pedal messages (distinct grid stamps inside the window, some off the
-    grid) used to evict the live step through 'drop the oldest'."""
+    """Case 2, the flood: 5000 future-stamped pedal messages (distinct grid stamps, some off the grid) used to fill
+    the buffer and evict the live step through 'drop the oldest'. None is the pedal topic's next record now: none
+    is buffered."""
     j = StampJoin(('p', 'o', 'b', 't'), step_ns=DT, in_order=True, max_skip=5, max_pending=100)
     _set(j, 0, 0)
     j.add('o', DT, 'live o')                                      # the live step, incomplete
     for i in range(5000):
         j.add('p', DT * (2 + i % 400) + (i % 3 == 2) * 7, i)      # grid stamps 2..401 steps ahead, some off-grid
-    assert j.pending <= 100 and DT in j._pending                   # bounded, and the live step is still there
-    assert j.dropped_by_reason['off-grid'] == sum(1 for i in range(5000) if i % 3 == 2)
-    assert j.dropped_by_reason['overflow'] > 0
+    assert j.pending == 1 and DT in j._pending
+    n_off = sum(1 for i in range(5000) if i % 3 == 2)
+    assert j.dropped_by_reason['off-grid'] == n_off and j.dropped_by_reason['ahead'] == 5000 - n_off
     assert _set(j, DT, 'real', ('p', 'b', 't'))['o'] == 'live o'
     assert j.last_released == DT
+    # the buffer's bound: topics running far ahead of a lagging one (the plant's own records, 150 steps ahead of
+    # the pedal) fill it; the set farthest ahead goes, never the live step
+    for k in range(2, 152):
+        for t in ('o', 'b', 't'):
+            j.add(t, k * DT, k)
+    assert j.pending == 100 and 2 * DT in j._pending and j.dropped_by_reason['overflow'] == 3 * 50   # per record
+    got = j.add('p', 2 * DT, 'real pedal')
+    assert got['p'] == 'real pedal' and got['o'] == 2
     # lockstep: the flood is not even buffered
     ls = _lockstep_join()
     _set(ls, 0, 0)
@@ -190,19 +200,34 @@ def test_lockstep_starts_at_the_first_step_and_rejects_what_is_off_the_grid():
     assert _set(j, 0, 'real') is not None and j.take_ready() is None and j.last_released == 0
     assert j.add('p', 2 * DT + 1, 'x') is None and j.dropped_by_reason['off-grid'] == 1
     assert j.add('p', -DT, 'x') is None and j.dropped_by_reason['late'] == 1
-    # in order without a window: a set that completes early waits for step 0 and follows it
+    # without a window: a set that completes after step 0 (topics lagging each other) is released right after it
     w = StampJoin(('p', 'o', 'b', 't'), step_ns=DT, in_order=True, first_ns=0)
-    assert _set(w, DT, 'early') is None and _set(w, 0, 'real') is not None
-    assert w.take_ready() == {t: (t, 'early') for t in 'pobt'} and w.take_ready() is None
+    assert _set(w, DT, 'early') is None and w.dropped_by_reason['ahead'] == 4      # not the topics' first record
+    for t in 'obt':
+        w.add(t, 0, 'real')
+        w.add(t, DT, 'next')                                       # three topics already at step 1
+    assert w.add('p', 0, 'real') is not None and w.take_ready() is None
+    assert w.add('p', DT, 'next') == dict.fromkeys('pobt', 'next')
 
 
 def test_realtime_gives_up_a_lost_step_after_max_skip_complete_sets():
     j = StampJoin(('p', 'o'), step_ns=DT, in_order=True, max_skip=3)
     assert _set(j, 0, 0, ('p', 'o'))                               # the first set of a run, whatever its stamp
-    j.add('p', DT, 'lost o')                                      # step 1 never completes
-    assert _set(j, 2 * DT, 2, ('p', 'o')) is None and _set(j, 3 * DT, 3, ('p', 'o')) is None
-    got = _set(j, 4 * DT, 4, ('p', 'o'))                           # the third complete set behind it
-    assert got['p'] == ('p', 2) and j.take_ready()['p'] == ('p', 3) and j.take_ready()['p'] == ('p', 4)
-    assert j.take_ready() is None and j.dropped_by_reason['incomplete'] == 1 and j.last_released == 4 * DT
+    j.add('p', DT, 'p1')                                          # step 1's 'o' is lost
+    got = []
+    for k in range(2, 9):
+        out = _set(j, k * DT, k, ('p', 'o'))
+        while out is not None:
+            got.append(out['p'][1])
+            out = j.take_ready()
+    # 'o' follows its stream again at its third record in a row (step 4); step 1 is given up once three complete
+    # sets wait behind it (steps 4-6: 2 and 3 miss their 'o', dropped as incomplete); every later step joined
+    assert got == [4, 5, 6, 7, 8], got
+    assert j.dropped_by_reason['incomplete'] == 3 and j.dropped_by_reason['ahead'] == 2
+    # lockstep (no max_skip): a topic never jumps
+    ls = _lockstep_join()
+    _set(ls, 0, 0)
+    ls.add('p', DT, 'x')
+    assert all(ls.add('o', k * DT, k) is None for k in range(2, 20)) and ls.expected_ns == DT
     with pytest.raises(ValueError, match='step_ns'):
         StampJoin(('p',), in_order=True)

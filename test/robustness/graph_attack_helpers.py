@@ -157,12 +157,12 @@ def run_attacked_graph(out: Path, domain_id: int, time_mode: str, t_end: float, 
             'attacker_stderr': a_err[-2000:], 'rss': rss, 'logs': logs}
 
 
-def rss_growth_mb(rss: dict, t_from: float) -> dict[str, float]:
-    """Per node: the largest RSS from ``t_from`` on minus the last sample before it [MB]."""
+def rss_growth_mb(rss: dict, t_from: float, t_to: float = float('inf')) -> dict[str, float]:
+    """Per node: the largest RSS in [``t_from``, ``t_to``] minus the last sample before ``t_from`` [MB]."""
     out = {}
     for name, samples in rss.items():
         before = [r for t, r in samples if t < t_from]
-        after = [r for t, r in samples if t >= t_from]
+        after = [r for t, r in samples if t_from <= t <= t_to]
         if before and after:
             out[name] = (max(after) - before[-1]) / 1024.0
     return out

@@ -41,11 +41,13 @@ RSS_TARGET_MB = 20.0
 def bench_mode(mode: str, out: Path, count: int, rate: float, domain_id: int) -> dict:
     # lockstep runs ~10x real time or faster: 300 s of sim time outlast the attack; realtime: the attack (count /
     # rate seconds from 3 s of sim time on) plus 5 s
-    t_end = 300.0 if mode == 'lockstep' else 3.0 + count / rate + 5.0
+    # the attack starts once the nodes are warm (lockstep: 30 s of sim time, a few seconds of wall time)
+    start = 30.0 if mode == 'lockstep' else 3.0
+    t_end = 300.0 if mode == 'lockstep' else start + count / rate + 5.0
     print(f'{mode}: {count} hostile messages at <= {rate:g}/s, t_end {t_end:g} s ...', flush=True)
     t0 = time.monotonic()
     r = run_attacked_graph(out / mode, domain_id, mode, t_end,
-                           ['--count', str(count), '--rate', str(rate), '--start-after-s', '3'])
+                           ['--count', str(count), '--rate', str(rate), '--start-after-s', str(start)])
     wall = time.monotonic() - t0
     rep = r['attacker'] or {}
     res = {'mode': mode, 't_end_s': t_end, 'wall_s': round(wall, 1), 'run_error': r['error'],

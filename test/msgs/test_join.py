@@ -210,21 +210,26 @@ def test_lockstep_starts_at_the_first_step_and_rejects_what_is_off_the_grid():
     assert w.add('p', DT, 'next') == dict.fromkeys('pobt', 'next')
 
 
-def test_realtime_gives_up_a_lost_step_after_max_skip_complete_sets():
+def test_realtime_gives_up_a_step_that_max_skip_complete_sets_wait_behind():
+    """A node that starts while the plant runs: its topics' first records may belong to different steps (the first
+    complete set is taken, the older incomplete ones dropped); a step that cannot complete while max_skip complete
+    sets wait behind it is given up."""
     j = StampJoin(('p', 'o'), step_ns=DT, in_order=True, max_skip=3)
-    assert _set(j, 0, 0, ('p', 'o'))                               # the first set of a run, whatever its stamp
-    j.add('p', DT, 'p1')                                          # step 1's 'o' is lost
+    j.add('p', 5 * DT, 'p5')                                      # the pedal's first record is step 5 ...
+    j.add('p', 6 * DT, 'p6')
     got = []
-    for k in range(2, 9):
-        out = _set(j, k * DT, k, ('p', 'o'))
+    for k in range(7, 13):                                        # ... the odometry's step 7
+        out = _set(j, k * DT, k, ('o', 'p'))
         while out is not None:
-            got.append(out['p'][1])
+            got.append(out['o'][1])
             out = j.take_ready()
-    # 'o' follows its stream again at its third record in a row (step 4); step 1 is given up once three complete
-    # sets wait behind it (steps 4-6: 2 and 3 miss their 'o', dropped as incomplete); every later step joined
-    assert got == [4, 5, 6, 7, 8], got
-    assert j.dropped_by_reason['incomplete'] == 3 and j.dropped_by_reason['ahead'] == 2
-    # lockstep (no max_skip): a topic never jumps
+    assert got == [7, 8, 9, 10, 11, 12] and j.dropped_by_reason['incomplete'] == 2, (got, j.dropped_by_reason)
+    # a topic never jumps: a run of consecutive stamps other than its next one is not followed (a forger's)
+    f = StampJoin(('p', 'o'), step_ns=DT, in_order=True, max_skip=3)
+    _set(f, 0, 0, ('p', 'o'))
+    assert all(f.add('p', (50 + k) * DT, 'forged') is None for k in range(20))
+    assert f.dropped_by_reason['ahead'] == 20 and _set(f, DT, 1, ('p', 'o')) == {'p': ('p', 1), 'o': ('o', 1)}
+    # lockstep (no max_skip): a step is never given up
     ls = _lockstep_join()
     _set(ls, 0, 0)
     ls.add('p', DT, 'x')

@@ -31,9 +31,11 @@ class StampJoin:
       a later one ``ahead`` (a future stamp: it is never buffered, so it can neither complete a set before the
       plant's own record nor fill the buffer); the first record of a topic is taken at any stamp (``first_ns``:
       only that one). Topics may lag each other by any number of steps (the buffer holds the fast ones' records).
-      With ``max_skip``, ``max_skip`` records of a topic in a row on consecutive steps other than the expected ones
-      make the topic follow them (a lost message; the plant's own stream, consecutive, takes a topic back within
-      ``max_skip`` steps after a forger stops); without it (lockstep) a topic never jumps;
+      A topic never jumps: following a consecutive run of unexpected stamps (as if a message had been lost) would
+      let a forger that sends a few consecutive future stamps take the topic over (measured: 76 steps lost under
+      benchmarks/bench_hostile.py); the contract's state topics are reliable and keep-all, so the plant's messages
+      are not lost (a topic that stopped anyway shows as stale inputs: the realtime watchdog's safe command, the
+      lockstep plant's command timeout);
     - ``in_order``: a complete set is released only when it is the NEXT step (``last_released + step_ns``; before the
       first release ``first_ns`` if given, else whatever completes first); a complete set further ahead waits in the
       buffer (released, in order, when its step comes; real records arriving before that replace what a forger put
@@ -75,7 +77,7 @@ class StampJoin:
 
     __slots__ = ('topics', '_pending', 'last_released', 'dropped', 'dropped_by_reason', 'duplicates',
                  'max_pending', 'max_ahead_ns', '_limit', 'pending_high', '_reported', 'step_ns', 'in_order',
-                 'max_skip', 'first_ns', '_ready', '_n_topics', '_topic_next', '_resync')
+                 'max_skip', 'first_ns', '_ready', '_n_topics', '_topic_next')
 
     #: defaults of the bounds (see the class docstring for why these values)
     MAX_PENDING = 1000
@@ -105,7 +107,6 @@ class StampJoin:
         self._ready: list[dict] = []       # in_order: sets released by the same add(), after the one it returned
         # step grid: the stamp each topic's next record must carry (absent: any, the topic's first record)
         self._topic_next: dict = ({t: self.first_ns for t in self.topics} if self.first_ns is not None else {})
-        self._resync: dict = {}            # max_skip: topic -> (next stamp, length) of a run of unexpected records
         self.last_released = -1
         self._limit = None                 # newest stamp accepted: last_released + max_ahead_ns (None: no release yet)
         if self.first_ns is not None and self.max_ahead_ns is not None:     # the window ends where it would after
@@ -140,17 +141,6 @@ class StampJoin:
         self.dropped += n
         self.dropped_by_reason[reason] += n
 
-    def _resync_topic(self, topic: str, stamp: int) -> bool:
-        """``max_skip``: True when ``stamp`` is the ``max_skip``-th record of ``topic`` in a row on a consecutive run
-        of steps that is not the one expected (a lost message, or the stream moved): the topic follows it from now."""
-        cand = self._resync.get(topic)
-        run = cand[1] + 1 if cand is not None and cand[0] == stamp else 1
-        if run >= self.max_skip:
-            del self._resync[topic]
-            return True
-        self._resync[topic] = (stamp + self.step_ns, run)
-        return False
-
     def take_ready(self):
         """``in_order``: the next set released by the last ``add`` besides the one it returned (the steps that were
         complete and waiting behind it), else None. Call until None after every ``add`` that returned a set."""
@@ -170,9 +160,8 @@ class StampJoin:
         if step is not None:
             nxt = self._topic_next.get(topic)
             if nxt is not None and stamp != nxt:
-                if self.max_skip is None or not self._resync_topic(topic, stamp):
-                    self._drop('late' if stamp < nxt else 'ahead')
-                    return None
+                self._drop('late' if stamp < nxt else 'ahead')
+                return None
             self._topic_next[topic] = stamp + step
         pending = self._pending
         slot = pending.get(stamp)

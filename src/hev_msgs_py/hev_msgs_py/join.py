@@ -41,13 +41,12 @@ class StampJoin:
       buffer (released, in order, when its step comes; real records arriving before that replace what a forger put
       there). A forged or future-stamped set therefore cannot move the join forward. ``max_skip``: when that many
       complete sets wait behind an expected step that has begun to arrive but does not complete, that step is given
-      up (``incomplete``: a lost message in realtime; None = never; a step of which nothing arrived is never skipped,
-      so sets forged ahead of it cannot make the join jump);
+      up (``incomplete``: a node started while the plant runs, whose topics' first records belong to different
+      steps; None = never; a step of which nothing arrived is never skipped);
     - lockstep (the plant publishes step k + 1 only after it has the answer to step k): ``max_ahead_ns = step_ns``,
       so only the expected step itself is accepted at all and everything stamped later is ``ahead``;
-    - when the buffer is full, the pending set FARTHEST ahead is dropped (``overflow``), never the expected step:
-      after the first release every stamp in the buffer is on the grid and after the expected one, so a flood of
-      future stamps costs only its own records. (Before the first release, without ``first_ns``, there is no
+    - when the buffer is full (topics lagging each other by more than ``max_pending`` steps), the pending set
+      FARTHEST ahead is dropped (``overflow``), never the expected step. (Before the first release, without ``first_ns``, there is no
       expected step and the OLDEST goes, as without ``step_ns``: a flood of stamps below the first real one would
       otherwise block it for good.)
 
@@ -64,13 +63,13 @@ class StampJoin:
       ``late``. Default 10 s: a lockstep plant is one step (0.02 s) ahead of the last released set, a realtime
       one a few steps; 10 s also covers one input topic lagging the others by seconds (a starved recorder's bag),
       and bounds what one bad-but-complete set can cost: 10 s of dropped inputs. Before the first release there
-      is no reference time, so the first complete set is taken as it is (``first_ns``: only that stamp). 
+      is no reference time, so the first complete set is taken as it is (``first_ns``: only that stamp).
       ``max_ahead_ns=None``: no window (an offline reader of a trusted recording may prefer that to dropping data
       after a jump in time).
     - ``overflow``: more than ``max_pending`` incomplete sets (see above for which one goes). Default 1000 sets
       (20 s of 50 Hz steps; 0.5 MB measured with tracemalloc for three of four records each): a lockstep node never
       has more than two incomplete sets, so only a flood of distinct stamps inside the ``ahead`` window reaches it
-      (with ``step_ns``, the 10 s window holds only 500 grid stamps: it is never reached after the first release).
+      (with ``step_ns``, only the plant's own records are buffered: topics lagging each other by 1000 steps).
 
     ``pending`` is the current number of incomplete sets, ``pending_high`` the most there ever were.
     """

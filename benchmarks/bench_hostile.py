@@ -11,8 +11,8 @@ left out) and /proc:
   finish (target 0);
 - commands of the controller that are non-finite or out of the vehicle's limits (target 0);
 - RSS growth of each node from the start of the attack to the end of the run (target < 20 MB);
-- realtime: the plant's safe-command episodes, and how long after the attack stopped the plant was still on one
-  (target: within its watchdog period, 0.1 s).
+- realtime: the plant's safe-command episodes (the machine's load alone causes some), how long the plant was on
+  its safe command during the attack, and after the attack stopped (target: at most its watchdog period, 0.1 s).
 
     python benchmarks/bench_hostile.py [--count 10000] [--rate 2000] [--out runs/bench_hostile] [--modes ...]
 
@@ -77,10 +77,14 @@ def bench_mode(mode: str, out: Path, count: int, rate: float, domain_id: int) ->
         eps = safe_episodes(r['logs'] / 'plant_sim.log')
         res['safe_episodes'] = [(round(a - rep['t_first'], 3), None if b is None else round(b - rep['t_first'], 3))
                                 for a, b in eps]
-        # episodes that began before the attack stopped or within 1 s after it (its backlog), and ended after it
-        stuck = [(b if b is not None else float('inf')) - rep['t_last'] for a, b in eps
-                 if a <= rep['t_last'] + 1.0 and (b is None or b > rep['t_last'])]
+        # how long the plant was on its safe command after the attack stopped: episodes running at its end or
+        # beginning within 1 s after it (its backlog), counted from the end of the attack
+        end = rep['t_last']
+        stuck = [(b if b is not None else float('inf')) - max(a, end) for a, b in eps
+                 if a <= end + 1.0 and (b is None or b > end)]
         res['safe_after_attack_s'] = round(max(stuck), 3) if stuck else 0.0
+        res['safe_during_attack_s'] = round(sum(min(b if b is not None else end, end) - max(a, rep['t_first'])
+                                                for a, b in eps if a < end and (b is None or b > rep['t_first'])), 3)
     return res
 
 
@@ -135,7 +139,8 @@ def main(argv=None) -> int:
         line = (f"{r['mode']:9s} sent {r['sent']:6d}  lost steps {r.get('lost_steps')}  bad commands "
                 f"{r.get('bad_commands')}  max RSS growth {growth:.1f} MB  steps {r.get('steps')}  wall {r['wall_s']} s")
         if r['mode'] == 'realtime':
-            line += f"  safe after the attack {r.get('safe_after_attack_s')} s (episodes {len(r.get('safe_episodes', []))})"
+            line += (f"  safe during the attack {r.get('safe_during_attack_s')} s, after it {r.get('safe_after_attack_s')}"
+                     f" s (episodes {len(r.get('safe_episodes', []))})")
         print(line)
         if r['run_error']:
             print(f"  run error: {r['run_error'].splitlines()[0]}")

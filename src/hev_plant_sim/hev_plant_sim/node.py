@@ -14,9 +14,10 @@ command (no engine or motor torque, friction brake as the pedal demands) and log
 than ``watchdog_s``.
 
 Commands are taken only for the steps this plant expects (issue 14): lockstep, the pending step (or the next one,
-kept in one slot); realtime, a step published within ``watchdog_s`` and not older than the last command taken.
-Repeated, replayed, future-stamped, non-finite and malformed commands are refused, counted in ``rejections`` and logged (at
-once, then at most every 5 s per kind): a flood of them costs log lines and CPU, never a step.
+kept in one slot); realtime, a step published at most ``REALTIME_MAX_LAG_S`` ago and not older than the last
+command taken. Repeated, replayed, future-stamped, non-finite and malformed commands are refused, counted in
+``rejections`` and logged (at once, then at most every 5 s per kind): a flood of them costs log lines and CPU, never
+a step.
 
 Both modes end at the end of the cycle (or ``t_end``, or the end of the pedal trace with ``driver: bag``, see
 ``bag_driver``): the final state is published, a summary logged, exit 0.

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 
-__all__ = ['PROGRESS_CAP', 'spin_progress']
+__all__ = ['PROGRESS_CAP', 'spin_progress', 'wait_process']
 
 #: a wait on progress gives up after this many times its stall timeout in all (a generous cap, never hit by a graph
 #: that advances: it is there so that a livelock still fails)
@@ -32,3 +32,11 @@ def spin_progress(spin_once, predicate, timeout: float, what: str, progress=None
                    if progress is not None else f'{timeout:.1f} s')
             raise TimeoutError(f'timed out after {how} waiting for {what}')
         spin_once()
+
+
+def wait_process(proc, timeout: float, what: str, progress) -> int:
+    """Wait for the subprocess ``proc`` to exit; TimeoutError when ``progress()`` (e.g. the size of its log: the
+    plant logs its start and progress lines) has not changed for ``timeout`` s (at most PROGRESS_CAP x timeout in
+    all). Returns its exit code."""
+    spin_progress(lambda: time.sleep(0.1), lambda: proc.poll() is not None, timeout, what, progress)
+    return proc.returncode

@@ -14,13 +14,14 @@ from pathlib import Path
 import pytest
 
 from hev_powertrain.paths import config_path
+from waits import wait_process
 
 pytestmark = pytest.mark.slow
 
 T_END = 40.0
 N_STEPS = int(T_END / 0.02)
 BIN = Path(sys.executable).parent
-START_AND_RUN_TIMEOUT = 45.0      # s wall: three interpreters start (~2-5 s each when loaded) + 2000 lockstep steps
+START_AND_RUN_TIMEOUT = 45.0      # s wall without a new line in the plant's log (start-up: ~2-5 s per interpreter)
 STOP_TIMEOUT = 8.0                # s wall: SIGINT -> exit (run_node waits at most 5 s for acknowledgements)
 
 
@@ -68,11 +69,11 @@ def test_three_processes_run_a_slice_and_stop_cleanly(tmp_path, domain_id):
                 procs[name] = subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL, stdout=fh,
                                                stderr=subprocess.STDOUT, start_new_session=True)
         plant = procs['plant_sim']
-        try:
-            rc = plant.wait(timeout=START_AND_RUN_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            raise AssertionError(f'plant_sim still running after {START_AND_RUN_TIMEOUT:.0f} s; log:\n'
-                                 f'{_tail(logs["plant_sim"])}') from None
+        try:      # on progress (issue 14 case 10): the plant's log grows as it starts and steps
+            rc = wait_process(plant, START_AND_RUN_TIMEOUT, 'plant_sim to finish',
+                              progress=lambda: logs['plant_sim'].stat().st_size)
+        except TimeoutError as exc:
+            raise AssertionError(f'{exc}; log:\n{_tail(logs["plant_sim"])}') from None
         run_wall = time.monotonic() - t0
         text = logs['plant_sim'].read_text(errors='replace')
         assert rc == 0, f'plant_sim exit {rc}; log:\n{_tail(logs["plant_sim"])}'

@@ -104,7 +104,7 @@ def case2(a: Attacker, c: int, flood_s: float = 1.0):
 
 def round_plan(c: int) -> list:
     """One round of attacks relative to the plant's current step ``c`` (as last seen on /clock): (kind, topic,
-    stamp, values). Every input topic, every kind; grid stamps at least 1 s from ``c`` (a lockstep plant runs
+    stamp, values). Every input topic, every kind; future grid stamps at least 1 s ahead of ``c`` (a lockstep plant runs
     ~15x real time: the attacker's view of the current step lags it by a few steps), never the current step."""
     k = c // DT * DT
     sensor = (T.PEDAL, T.ODOM, T.ACCEL, T.BATTERY, T.POWERTRAIN)

@@ -99,6 +99,7 @@ def test_realtime_plant_applies_the_safe_command_when_the_controller_is_killed(r
         ros.spin_until(lambda: any(s.engine_torque > 1.0 or abs(s.motor_torque) > 1.0 for s in states), 90.0,
                        'commands with torque')
         _kill(proc)
+        n_logs = len(logs)
         # by stamps, not receipt times (issue 14 case 10): the states of the steps from 1 s of sim time after the
         # step pending at the kill on (the watchdog is 0.1 s; a realtime step is 0.02 s of wall time or more, so
         # 50 steps are more than the watchdog on any machine), 50 of them (the plant keeps running)
@@ -114,5 +115,11 @@ def test_realtime_plant_applies_the_safe_command_when_the_controller_is_killed(r
         ros.spin_for(0.3)
     assert len(late()) >= 50
     assert all(s.engine_torque == 0.0 and s.motor_torque == 0.0 for s in late()), late()[:5]
-    safe = [m for m in logs if 'safe command' in m]
-    assert len(safe) == 1, logs
+    # logged once: the plant goes to its safe command after the kill (or already was on it: a controller starved of
+    # CPU on a loaded machine goes stale before, its own safe commands carry no step stamp and the plant refuses
+    # them, issue 14) and never comes back from it
+    ros.spin_for(0.3)
+    after = [m for m in logs[n_logs:] if 'safe command' in m or 'are back' in m]
+    transitions = [m for m in logs if 'safe command' in m or 'are back' in m]
+    assert transitions and 'safe command' in transitions[-1], logs
+    assert len(after) <= 1 and not any('are back' in m for m in after), after

@@ -7,8 +7,10 @@ estimate included), phase by phase:
   than already answered, the last answered one again; realtime: only stale sets for a while, which must not keep
   the watchdog quiet), far-future stamps (1e18 ns, 2**60 ns, the largest stamp, just past the join window),
   repeated stamps (a topic twice, a whole set twice, garbage published for a stamp before the real set),
-  a flood of 3000 distinct incomplete stamps, a burst of 3000 complete sets at 100x the step rate (200 us apart,
-  published by a thread as fast as it can), malformed messages (Joy with one axis, wrong joint names), malformed
+  a flood of 3000 distinct incomplete stamps off the step grid, a burst of 3000 complete sets of consecutive steps
+  published by a thread as fast as it can (realtime: the next steps; lockstep: beyond the join's window, since a
+  lockstep plant never sends a step before the previous one is answered — the Scenario steps the same way),
+  malformed messages (Joy with one axis, wrong joint names), malformed
   style estimates (level 7 / -4 / NaN / +-inf / 2.5, NaN Delta P, NaN / inf / negative sample count, a stamp off
   the period grid, a stamp 1e18), then valid steps again.
 

@@ -8,7 +8,9 @@ joined by their integer-ns stamp (``hev_msgs_py.join``); every closed period pub
 Parameters: the table ``params.PARAMS`` (config/style_recognizer.yaml documents each) and the base rows of
 ``hev_node_base`` (``wait_for_nodes``: outputs are held back until those nodes are matched).  Invalid samples
 (NaN/inf, out of range, stale stamps) are dropped by the tracker; messages the join cannot use (repeated or past
-stamps, stamps far in the future, a flood of incomplete stamps) and malformed messages are dropped before it.  Each
+stamps, stamps off the plant's ``dt`` grid or that are not their topic's next step, stamps far in the future) and
+malformed messages are dropped before it (``hev_msgs_py.join``: a forged or future-stamped sample can neither move
+the join forward nor evict the live one).  Each
 kind of rejection is counted in ``rejections`` and logged at once, then at most every 5 s per kind.  A bad
 parameter or model file raises ValueError (run_node: one-line error, exit status 2).
 """

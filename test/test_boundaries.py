@@ -1,6 +1,6 @@
-"""Package boundaries (README "Layout"): which package may import which, and where ROS may be imported.
+"""Package boundaries (docs/architecture.md "Layout"): which package may import which, and where ROS may be imported.
 
-- Dependencies point down the layers of the README's layout table: a package imports only packages of lower layers
+- Dependencies point down the layers of the layout table of docs/architecture.md: a package imports only packages of lower layers
   (the three node packages do not import each other; the recogniser does not need the simulator or the controller).
 - The pure cores, the offline path and the contract's records, wire rules, CDR readers/writers and joins import no
   rclpy and no ROS message package (checked in a fresh interpreter with ``sys.modules``); rclpy is imported at
@@ -17,7 +17,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'src'
 
-#: layer of each package, lowest first (the order of the README's layout table)
+#: layer of each package, lowest first (the order of the layout table of docs/architecture.md)
 LAYERS = {
     'hev_msgs_py': 0, 'hev_powertrain': 0,
     'hev_node_base': 1, 'hev_bag_tools': 1,
@@ -54,7 +54,7 @@ def _modules(pkg: str):
 def test_every_package_has_a_layer_in_the_readme_order():
     packages = sorted(p.name for p in SRC.iterdir() if (p / 'package.xml').exists())
     assert sorted(LAYERS) == packages
-    table = re.findall(r'^\| `src/(hev_\w+)` \|', (ROOT / 'README.md').read_text(), re.M)
+    table = re.findall(r'^\| `src/(hev_\w+)` \|', (ROOT / 'docs' / 'architecture.md').read_text(), re.M)
     assert table == sorted(LAYERS, key=lambda p: (LAYERS[p], table.index(p) if p in table else 0)), table
 
 

@@ -8,8 +8,11 @@ ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / 'README.md').read_text()
 
 
-def test_contract_table_is_current():
-    assert contract_table_markdown() in README, 'README contract table differs from hev-contract; regenerate it'
+def test_contract_tables_are_current():
+    assert contract_table_markdown(brief=True) in README, \
+        'README contract table differs from hev-contract --brief; regenerate it'
+    arch = (ROOT / 'docs' / 'architecture.md').read_text()
+    assert contract_table_markdown() in arch, 'docs/architecture.md contract table differs from hev-contract'
 
 
 def test_two_setup_commands_and_ci_use_them():

@@ -11,7 +11,7 @@ Issue 14 case 3: the bag is complete up to the failure — every plant topic and
 every step from 0 to their last one (no hole), and the survivors' topics reach the last step that was published
 (what the killed node had not delivered to the recorder yet is lost with it; the test prints how much). Case 9: a run stopped by Ctrl-C leaves a finalised bag
 that ``hev-eval`` flags partial (the sim time short of the slice), while a complete run's bag is not flagged.
-The time from the kill to hev-run's exit is printed; benchmarks/bench_run_kill.py measures it for the README.
+The time from the kill to hev-run's exit is printed; benchmarks/bench_run_kill.py measures it for docs/robustness.md.
 """
 from __future__ import annotations
 
@@ -203,14 +203,14 @@ def test_ctrl_c_leaves_a_finalised_bag_that_hev_eval_flags_partial(tmp_path, dom
 
 
 def test_readme_stop_figures_are_the_benchmark_s():
-    """The README's "hev-run exits within ..." figures are benchmarks/bench_run_kill.py's (run_all.py --only run_kill),
+    """The docs' "hev-run exits within ..." figures are benchmarks/bench_run_kill.py's (run_all.py --only run_kill),
     not typed by hand."""
     import re
     root = Path(__file__).resolve().parents[2]
     rows = json.loads((root / 'benchmarks' / 'results.json').read_text())['rows']
     stop = next(r for r in rows if r['figure'].startswith('hev-run stops after a node is SIGKILLed'))
     loss = next(r for r in rows if r['figure'].startswith('recorder SIGKILL: data lost'))
-    readme = (root / 'README.md').read_text()
+    readme = '\n'.join(p.read_text() for p in (root / 'docs').glob('*.md'))      # robustness.md, performance.md
     gone = max(float(x) for x in re.findall(r'nodes gone ([0-9.]+) s', stop['how']))
     assert f'hev-run exits\n  within {stop["value"]} s of the kill' in readme or \
         f'hev-run exits within {stop["value"]} s of the kill' in readme

@@ -143,8 +143,15 @@ def spec(name: str) -> TopicSpec:
         raise KeyError(f'topic {name!r} is not in the hev_msgs_py contract; known: {", ".join(TOPICS)}') from None
 
 
-def contract_table_markdown() -> str:
-    """The contract as a markdown table (the README's table is generated from this)."""
+def contract_table_markdown(brief: bool = False) -> str:
+    """The contract as a markdown table: the full one (units and layout of every field; docs/architecture.md) or,
+    with ``brief``, topic, type, who publishes and who subscribes, rate and QoS (the README's)."""
+    if brief:
+        lines = ['| topic | type | publisher → subscribers | rate | QoS |', '|---|---|---|---|---|']
+        for s in TOPICS.values():
+            lines.append(f'| `{s.name}` | `{s.type_name}` | {s.publisher} → {", ".join(s.subscribers)} | {s.rate} | '
+                         f'{s.qos} |')
+        return '\n'.join(lines)
     lines = ['| topic | type | publisher | subscribers | rate | QoS | units / layout |',
              '|---|---|---|---|---|---|---|']
     for s in TOPICS.values():

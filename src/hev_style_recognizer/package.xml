@@ -13,6 +13,7 @@
   <exec_depend>hev_powertrain</exec_depend>    <!-- config lookup, ConfigError, parameter checks -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-gmpy2</exec_depend>     <!-- correctly rounded exp/log for reproducible training -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -129,12 +129,71 @@ def test_eval_errors_are_one_line_exit_2(tmp_path, csvs, capsys):
     assert 'period_s' in capsys.readouterr().err
 
 
+def first_difference(a, b, path=''):
+    """First place where two parsed JSON values differ, as a short one-line text, or None if they are equal.
+
+    Floats are compared exactly (bit-identical). The message names the key path and both values (truncated), so
+    a failure never makes pytest diff the whole file (a difflib over the model's long table lines took > 600 s)."""
+    def short(v):
+        t = repr(v)
+        return t if len(t) <= 80 else t[:77] + '...'
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in list(a) + [k for k in b if k not in a]:
+            if k not in a or k not in b:
+                return f"{path}.{k}: only in {'the first' if k in a else 'the second'}"
+            d = first_difference(a[k], b[k], f'{path}.{k}')
+            if d:
+                return d
+        return None
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return f'{path}: length {len(a)} != {len(b)}'
+        for i, (u, v) in enumerate(zip(a, b)):
+            d = first_difference(u, v, f'{path}[{i}]')
+            if d:
+                return d
+        return None
+    if type(a) is not type(b) or a != b:
+        return f'{path or "<top>"}: {short(a)} != {short(b)}'
+    return None
+
+
+def first_byte_difference(a: bytes, b: bytes):
+    """None if equal, else a short text: the first differing offset and some context of both."""
+    if a == b:
+        return None
+    i = next((k for k, (u, v) in enumerate(zip(a, b)) if u != v), min(len(a), len(b)))
+    return (f'first difference at byte {i} (sizes {len(a)} / {len(b)}): {a[max(0, i - 30):i + 30]!r} != '
+            f'{b[max(0, i - 30):i + 30]!r}')
+
+
+def test_first_difference_is_short_and_names_the_key():
+    a = {'x': 1, 'grid': {'t': [0.1] * 100000 + [0.32883748216496766]}}
+    b = {'x': 1, 'grid': {'t': [0.1] * 100000 + [0.3288374821649708]}}
+    assert first_difference(a, a) is None
+    msg = first_difference(a, b)
+    assert msg == '.grid.t[100000]: 0.32883748216496766 != 0.3288374821649708'
+    assert first_difference({'k': 1.0}, {'k': 1}) == '.k: 1.0 != 1'
+    assert first_difference({'k': [1]}, {'k': [1, 2]}) == '.k: length 1 != 2'
+    assert first_difference({'k': 1}, {}) == '.k: only in the first'
+    big = b'x' * 10 ** 6
+    assert first_byte_difference(big, big) is None
+    m = first_byte_difference(big + b'1', big + b'2')
+    assert m.startswith('first difference at byte 1000000 ') and len(m) < 200
+
+
 @pytest.mark.slow
 def test_shipped_model_regenerates_bit_identically(tmp_path):
-    """The documented command (hev_experiments.style_tools docstring / README): hev-style-train --driver 'train-*' -o ..."""
+    """The documented command (hev_experiments.style_tools docstring / README): hev-style-train --driver 'train-*' -o ...
+
+    Bit-identical on every machine (hev_style_recognizer.exactmath): compared value by value, then byte by byte,
+    with a short message naming the first difference."""
     out = tmp_path / 'style_model.json'
     assert train_main(['-q', '--driver', 'train-*', '-o', str(out)]) == 0
-    assert out.read_bytes() == SHIPPED_MODEL.read_bytes()
+    diff = first_difference(json.loads(out.read_text()), json.loads(SHIPPED_MODEL.read_text()))
+    assert diff is None, f'regenerated model != {SHIPPED_MODEL.name}: {diff}'
+    diff = first_byte_difference(out.read_bytes(), SHIPPED_MODEL.read_bytes())
+    assert diff is None, f'regenerated model != {SHIPPED_MODEL.name} (same values, other formatting): {diff}'
 
 
 @pytest.mark.slow

@@ -2,7 +2,8 @@
 
 Core (pure Python, no ROS): :mod:`.estimator` (StyleRecognizer), :mod:`.model_io` (JSON persistence),
 :mod:`.report` (Table II printout), :mod:`.tracker` (StyleTracker: samples -> per-period levels, Eq. 25),
-:mod:`.dataset` (recordings, training samples, per-period scoring); ROS node: :mod:`.node` (parameters:
+:mod:`.dataset` (recordings, training samples, per-period scoring), :mod:`.exactmath` (reproducible numerics of
+``fit``); ROS node: :mod:`.node` (parameters:
 :mod:`.params`).  The command lines hev-style-train / hev-style-eval are ``hev_experiments.style_tools``.
 Labels: 1 = aggressive, 0 = moderate.
 """

@@ -24,8 +24,9 @@ additions.  ``np.interp`` clamps queries outside the grid to the edge value: bey
 outside the training range the posterior is taken as constant (documented approximation).
 
 All training-time quantities (posterior errors Eq. 23, entropies, weights, the Delta P normal fit) are computed
-with the same tables, so training and inference are consistent.  No randomness is involved: fitting the same
-data twice gives bit-identical attributes.
+with the same tables, so training and inference are consistent.  No randomness is involved, and every
+reduction and transcendental function of ``fit`` is exactly/correctly rounded (:mod:`.exactmath`): fitting the
+same data gives bit-identical attributes on every machine, not only twice on one.
 """
 from __future__ import annotations
 
@@ -33,7 +34,8 @@ import math
 from numbers import Integral, Real
 
 import numpy as np
-from scipy.special import entr
+
+from . import exactmath as xm
 
 LABEL_MODERATE = 0
 LABEL_AGGRESSIVE = 1
@@ -83,13 +85,13 @@ def silverman_bandwidth(x) -> float:
     n = x.size
     if n < 2:
         raise ValueError(f'silverman bandwidth needs >= 2 samples, got {n}')
-    s = float(np.std(x, ddof=1))
-    q75, q25 = np.percentile(x, [75.0, 25.0])
+    s = xm.std(x, ddof=1)
+    q75, q25 = np.percentile(x, [75.0, 25.0])   # sort + linear interpolation: the same on every machine
     iqr = float(q75 - q25) / 1.349
     spread = min(s, iqr) if iqr > 0.0 else s
     if not spread > 0.0:
         raise ValueError('silverman bandwidth: data are constant (zero spread); give an explicit bandwidth')
-    return 0.9 * spread * n ** -0.2
+    return 0.9 * spread * xm.power(n, -0.2)
 
 
 def scott_bandwidth(x) -> float:
@@ -98,10 +100,10 @@ def scott_bandwidth(x) -> float:
     n = x.size
     if n < 2:
         raise ValueError(f'scott bandwidth needs >= 2 samples, got {n}')
-    s = float(np.std(x, ddof=1))
+    s = xm.std(x, ddof=1)
     if not s > 0.0:
         raise ValueError('scott bandwidth: data are constant (zero spread); give an explicit bandwidth')
-    return 1.06 * s * n ** -0.2
+    return 1.06 * s * xm.power(n, -0.2)
 
 
 _BANDWIDTH_RULES = {'silverman': silverman_bandwidth, 'scott': scott_bandwidth}
@@ -133,6 +135,9 @@ def binned_kde_on_grid(samples, h: float, lo: float, hi: float, n_points: int) -
     Linear binning (each sample's unit mass is split between its two neighbouring nodes, preserving its mean
     position) followed by a direct convolution with the Gaussian kernel sampled at the node spacing.  Error vs
     the exact KDE is O((dx/h)^2) of the peak.  All ``samples`` must lie in [lo, hi].
+
+    Reproducible on every machine (:mod:`.exactmath`): the binning adds the weights in sample order
+    (``np.bincount``), the kernel is a correctly rounded exp and the convolution adds the taps in a fixed order.
     """
     s = np.asarray(samples, dtype=float).ravel()
     n_points = int(n_points)
@@ -144,8 +149,8 @@ def binned_kde_on_grid(samples, h: float, lo: float, hi: float, n_points: int) -
               + np.bincount(idx + 1, weights=frac, minlength=n_points))
     half = int(min(n_points - 1, math.ceil(_KERNEL_CUTOFF_BANDWIDTHS * h / dx)))
     u = np.arange(-half, half + 1, dtype=float) * (dx / h)
-    kernel = np.exp(-0.5 * u * u)
-    dens = np.convolve(counts, kernel, mode='full')[half:half + n_points]
+    kernel = xm.exp(-0.5 * u * u)
+    dens = xm.convolve_same_centered(counts, kernel)
     return dens / (s.size * h * _SQRT_2PI)
 
 
@@ -381,8 +386,8 @@ class StyleRecognizer:
 
         # ---- Delta P normal fit over all training samples (Eq. 24) and Table II thresholds
         dp = self._delta_p_raw(X)
-        self.mu_ = float(np.mean(dp))
-        self.sigma_ = float(np.std(dp))
+        self.mu_ = xm.mean(dp)
+        self.sigma_ = xm.std(dp)
         if not self.sigma_ > 0.0:
             raise ValueError('fit: Delta P is constant over the training data (sigma = 0); the classes are '
                              'indistinguishable with these features/bandwidths')
@@ -398,7 +403,7 @@ class StyleRecognizer:
         classes) there is no evidence, and the posterior is the prior.
         """
         num = dens * priors[:, None, None]
-        den = num.sum(axis=0)
+        den = num[0] + num[1]
         empty = den <= 0.0
         post = np.divide(num, den, out=np.zeros_like(num), where=~empty)
         if np.any(empty):
@@ -634,10 +639,11 @@ def error_entropy(post, prior: float) -> float:
     n = e.size
     if n < 2:
         raise ValueError(f'error_entropy needs >= 2 samples, got {n}')
-    total = e.sum()
+    total = xm.fsum(e.tolist())
     if not total > 0.0:
         return 1.0
-    return float(entr(e / total).sum() / math.log(n))
+    p = e[e > 0.0] / total                       # 0 ln 0 = 0
+    return -xm.fsum((p * xm.log(p)).tolist()) / xm.log_scalar(n)
 
 
 def entropy_weights(entropy) -> np.ndarray:
@@ -652,7 +658,7 @@ def entropy_weights(entropy) -> np.ndarray:
     if J == 1:
         return np.ones((M, 1))
     d = np.maximum(0.0, 1.0 - H)
-    tot = d.sum(axis=1, keepdims=True)
+    tot = xm.row_sums(d)[:, None]
     w = np.where(tot > 0.0, (1.0 - np.divide(d, tot, out=np.zeros_like(d), where=tot > 0.0)) / (J - 1), 1.0 / J)
     return w
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from hev_powertrain.errors import ConfigError
 
-from hev_msgs_py.data import OperatingMode, StyleTruth
+from hev_msgs_py.data import MOVING_SPEED_MPS, OperatingMode, StyleTruth
 
 
 class MetricsConfigError(ConfigError):
@@ -156,7 +156,8 @@ def compute_metrics(trace: dict, capacity_ah: float, u_oc_nominal_v: float,
 
 
 def period_truth(trace: dict, period_end_s: np.ndarray, period_s: float) -> np.ndarray:
-    """Ground truth per recogniser period: the majority label of its moving samples (-1 = none / unknown)."""
+    """Ground truth per recogniser period: the majority label of its moving samples (speed > MOVING_SPEED_MPS,
+    the one definition shared with hev-style-eval; -1 = none / unknown)."""
     t = np.asarray(trace['t'], float)
     truth = np.asarray(trace['style_truth'], int)
     speed = np.asarray(trace['speed'], float)
@@ -164,7 +165,7 @@ def period_truth(trace: dict, period_end_s: np.ndarray, period_s: float) -> np.n
     out = np.full(len(period_end_s), -1, dtype=int)
     ends = np.rint(np.asarray(period_end_s) / period_s).astype(int) - 1   # period index of each estimate
     n_periods = int(idx.max()) + 1
-    valid = (truth >= 0) & (speed > 0.0)
+    valid = (truth >= 0) & (speed > MOVING_SPEED_MPS)
     agg = np.bincount(idx[valid & (truth == StyleTruth.AGGRESSIVE)], minlength=n_periods)
     mod = np.bincount(idx[valid & (truth == StyleTruth.MODERATE)], minlength=n_periods)
     for i, j in enumerate(ends):

@@ -50,13 +50,18 @@ import numpy as np
 from hev_style_recognizer import model_io
 from hev_style_recognizer.dataset import (HIST_LEVELS, LABEL_NAMES, InputError, Recording, percent, log_line, evaluate,
                                           format_eval, load_csv, training_samples)
-from hev_style_recognizer.defaults import DEFAULT_FEATURES, default_model_path
-from hev_style_recognizer.estimator import StyleRecognizer
+from hev_style_recognizer.defaults import DEFAULT_FEATURES, DEFAULT_LEVEL_FIT, default_model_path
+from hev_style_recognizer.estimator import LEVEL_FITS, StyleRecognizer
 from hev_style_recognizer.report import format_table
 from hev_style_recognizer.tracker import StyleTracker, check_feature_names
 
 #: The paper's five evaluation drivers (Tables III-V), held out from training.
 DEFAULT_EVAL_DRIVERS = ('moderate-1', 'moderate-2', 'moderate-3', 'aggressive-1', 'aggressive-2')
+#: The shipped bus cycles (config/cycles): training set of the shipped model and the folds of hev-style-loco.
+#: City-bus cycles only (the others shipped there are heavy-duty truck / highway-phase cycles).
+BUS_CYCLES = ('ccbc', 'manhattan_bus', 'new_york_bus', 'cbd_bus', 'nuremberg_r36_bus', 'busrte')
+#: Training drivers of the shipped model (config/drivers.yaml: the pure-style drivers, other seeds than the five).
+TRAIN_DRIVERS = ('train-*',)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -192,33 +197,52 @@ def closed_loop_samples(driver, cycle, vehicle=None, params=None, t_end=None):
             np.array(lb, dtype=np.int8)), loop
 
 
-def simulate_driver(name, drivers_file=None, cycle='ccbc') -> Recording:
+#: Seed of replica r of a driver: its own seed + r * SEED_STRIDE (far above the shipped seeds 1001..4002, so the
+#: replicas of different drivers never share a random stream).
+SEED_STRIDE = 1_000_000
+
+
+def simulate_driver(name, drivers_file=None, cycle='ccbc', replica=0) -> Recording:
     """Driver ``name`` of the drivers file over ``cycle`` in the graph's closed loop (plant + ECMS 'ecms',
-    :func:`closed_loop_samples`); deterministic."""
+    :func:`closed_loop_samples`), with seed ``seed + replica * SEED_STRIDE``; deterministic, and cached in the
+    process (the leave-one-cycle-out evaluation reuses every simulation)."""
+    key = ('sim', name, os.fspath(drivers_file) if drivers_file else None, str(cycle), int(replica))
+    if key in _CACHE:
+        return _CACHE[key]
     from hev_plant_sim.cycle import load_cycle
     from hev_plant_sim.drivers import load_driver
     driver = load_driver(name, drivers_file)
+    driver.seed = int(driver.seed) + int(replica) * SEED_STRIDE
     cyc = load_cycle(cycle)
     (stamps, thr, brk, acc, spd, lab), _ = closed_loop_samples(driver, cyc)
-    return Recording(name, stamps, thr, brk, acc, spd, lab,
-                     {'kind': 'driver', 'seed': driver.seed, 'cycle': getattr(cyc, 'name', str(cycle)),
-                      'controller': 'ecms'})
+    cname = getattr(cyc, 'name', str(cycle))
+    label = name if (cname == 'ccbc' and replica == 0) else f'{name}@{cname}' + (f'#{replica}' if replica else '')
+    rec = Recording(label, stamps, thr, brk, acc, spd, lab,
+                    {'kind': 'driver', 'driver': name, 'seed': driver.seed, 'cycle': cname, 'controller': 'ecms'})
+    _CACHE[key] = rec
+    return rec
 
 
-def gather(inputs, drivers, drivers_file=None, cycle='ccbc', log=None):
-    """All recordings of the command line, with one progress line each on ``log``."""
+def gather(inputs, drivers, drivers_file=None, cycles=('ccbc',), log=None, seeds=1):
+    """All recordings of the command line, with one progress line each on ``log``: the inputs, then every driver
+    on every cycle, ``seeds`` replicas each (seed, seed + SEED_STRIDE, ...)."""
+    if isinstance(cycles, (str, os.PathLike)):
+        cycles = (cycles,)
     recs = []
     for spec in inputs:
         t0 = time.perf_counter()
         rec = load_source(spec)
         log_line(log, f'read {spec}: {len(rec)} samples ({time.perf_counter() - t0:.1f} s)')
         recs.append(rec)
-    for name in expand_drivers(drivers, drivers_file) if drivers else []:
-        t0 = time.perf_counter()
-        rec = simulate_driver(name, drivers_file, cycle)
-        log_line(log, f"simulated driver {name} (seed {rec.meta['seed']}) on {rec.meta['cycle']}: {len(rec)} "
-                      f'samples ({time.perf_counter() - t0:.1f} s)')
-        recs.append(rec)
+    names = expand_drivers(drivers, drivers_file) if drivers else []
+    for cycle in cycles if names else ():
+        for name in names:
+            for r in range(int(seeds)):
+                t0 = time.perf_counter()
+                rec = simulate_driver(name, drivers_file, cycle, r)
+                log_line(log, f"simulated driver {name} (seed {rec.meta['seed']}) on {rec.meta['cycle']}: {len(rec)} "
+                              f'samples ({time.perf_counter() - t0:.1f} s)')
+                recs.append(rec)
     return recs
 
 
@@ -248,6 +272,16 @@ def _nonneg_float(text):
     return v
 
 
+def _positive_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected an integer >= 1, got {text!r}') from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f'expected an integer >= 1, got {text!r}')
+    return v
+
+
 def _common_args(p):
     p.add_argument('inputs', nargs='*', metavar='INPUT',
                    help='CSV file or bag (directory or .mcap), optionally PATH:aggressive / PATH:moderate')
@@ -255,7 +289,11 @@ def _common_args(p):
                    help="simulate this driver of drivers.yaml offline on the cycle (repeatable; patterns like "
                         "'train-*' allowed)")
     p.add_argument('--drivers-file', default=None, help='drivers YAML (default: config/drivers.yaml)')
-    p.add_argument('--cycle', default='ccbc', help='cycle name or CSV for --driver (default: ccbc)')
+    p.add_argument('--cycle', action='append', default=None, metavar='CYCLE',
+                   help='cycle name or CSV for --driver (repeatable: every driver drives every cycle; default: ccbc)')
+    p.add_argument('--seeds', type=_positive_int, default=1,
+                   help=f"replicas per driver and cycle, seeds s, s + {SEED_STRIDE}, ... (s = the driver's own; "
+                        'default 1)')
     p.add_argument('-q', '--quiet', action='store_true', help='no progress lines')
 
 
@@ -273,18 +311,22 @@ def _train(argv):
     p.add_argument('--idle-speed', type=_nonneg_float, default=0.5,
                    help='idle threshold [m/s]: training uses samples faster than this; stored in the model '
                         '(default 0.5)')
+    p.add_argument('--level-fit', choices=LEVEL_FITS, default=DEFAULT_LEVEL_FIT,
+                   help=f"how Delta P is cut into the six levels: 'normal' (the paper's Table II), 'atanh-normal', "
+                        f"'quantile' (default {DEFAULT_LEVEL_FIT}; see hev_style_recognizer.estimator.LEVEL_FITS)")
     a = p.parse_args(argv)
     feats = check_feature_names(a.features)
     if not a.inputs and not a.driver:
         raise InputError('no training data: give CSV files / bags and/or --driver NAME')
     log = None if a.quiet else sys.stderr
-    recs = gather(a.inputs, a.driver, a.drivers_file, a.cycle, log)
+    recs = gather(a.inputs, a.driver, a.drivers_file, a.cycle or ['ccbc'], log, a.seeds)
     X, y = training_samples(recs, feats, a.idle_speed)
     n_mod, n_agg = int(np.sum(y == 0)), int(np.sum(y == 1))
     if n_mod < 2 or n_agg < 2:
         raise InputError(f'not enough labelled moving samples: moderate={n_mod}, aggressive={n_agg} '
                          f'(each class needs >= 2)')
-    model = StyleRecognizer(features=feats, bandwidth=a.bandwidth, idle_speed_mps=a.idle_speed).fit(X, y)
+    model = StyleRecognizer(features=feats, bandwidth=a.bandwidth, idle_speed_mps=a.idle_speed,
+                            level_fit=a.level_fit).fit(X, y)
     print(f'trained on {len(recs)} input(s): {n_mod} moderate + {n_agg} aggressive moving samples, '
           f'features {",".join(feats)}')
     for m, cname in enumerate(('moderate', 'aggressive')):
@@ -360,7 +402,7 @@ def _eval(argv):
         StyleTracker(model, a.period, a.idle_speed)
     except ValueError as exc:
         raise InputError(f'argument --period/--idle-speed: {exc}') from None
-    recs = gather(a.inputs, drivers, a.drivers_file, a.cycle, log)
+    recs = gather(a.inputs, drivers, a.drivers_file, a.cycle or ['ccbc'], log, a.seeds)
     result = evaluate(model, recs, a.period, a.idle_speed, log)
     result['model'] = model_path
     print(format_eval(result), end='')
@@ -372,6 +414,130 @@ def _eval(argv):
     if a.png:
         plot_eval(result, a.png)
         print(f'wrote {a.png}')
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------------------
+# leave-one-cycle-out
+# --------------------------------------------------------------------------------------------------------------
+def _fold_scores(model, recs):
+    """Eq. 26 per class over ``recs`` pooled, the worst replica (seed) per class, the level histogram."""
+    res = evaluate(model, recs)
+    by_rep = {}
+    for rec, src in zip(recs, res['sources']):
+        by_rep.setdefault(rec.meta.get('seed', 0) // SEED_STRIDE, []).append(src)
+    worst = {}
+    for cname in ('moderate', 'aggressive'):
+        vals = []
+        for srcs in by_rep.values():
+            n = sum(x['scored_periods'][cname] for x in srcs)
+            ok = sum(x['scored_periods'][cname] * (x['accuracy'][cname] or 0.0) for x in srcs)
+            if n:
+                vals.append(ok / n)
+        worst[cname] = min(vals) if vals else None
+    tot = res['total']
+    counts = {lv: sum(tot['confusion'][c][str(lv)] for c in ('moderate', 'aggressive')) for lv in HIST_LEVELS}
+    return {'accuracy': tot['accuracy'], 'worst_seed': worst, 'scored_periods': tot['scored_periods'],
+            'level_counts': {str(lv): counts[lv] for lv in HIST_LEVELS}}
+
+
+def loco(cycles, train_drivers=TRAIN_DRIVERS, eval_drivers=DEFAULT_EVAL_DRIVERS, seeds=2,
+         features=DEFAULT_FEATURES, level_fits=LEVEL_FITS, drivers_file=None, log=None):
+    """Leave-one-cycle-out: for each cycle, fit on the training drivers over the OTHER cycles (``seeds`` replicas
+    each), score the evaluation drivers on the left-out cycle (``seeds`` replicas); one fit per level fit.
+    Returns the JSON-ready result (folds, mean and worst cycle per level fit)."""
+    if len(cycles) < 2:
+        raise InputError(f'leave-one-cycle-out needs >= 2 cycles, got {list(cycles)}')
+    folds = []
+    for k, held in enumerate(cycles):
+        t0 = time.perf_counter()
+        train = gather([], list(train_drivers), drivers_file, [c for c in cycles if c != held], None, seeds)
+        test = gather([], list(eval_drivers), drivers_file, [held], None, seeds)
+        X, y = training_samples(train, features, 0.5)
+        fold = {'cycle': held, 'train_samples': {'moderate': int(np.sum(y == 0)), 'aggressive': int(np.sum(y == 1))},
+                'fits': {}}
+        for fit in level_fits:
+            model = StyleRecognizer(features=features, level_fit=fit).fit(X, y)
+            fold['fits'][fit] = _fold_scores(model, test)
+        folds.append(fold)
+        acc = fold['fits'][level_fits[0]]['accuracy']
+        log_line(log, f'[{k + 1}/{len(cycles)}] left out {held}: moderate {percent(acc["moderate"])}, aggressive '
+                      f'{percent(acc["aggressive"])} ({level_fits[0]}; {time.perf_counter() - t0:.0f} s)')
+    summary = {}
+    for fit in level_fits:
+        per = [f['fits'][fit] for f in folds]
+        summary[fit] = {
+            'mean': {c: float(np.mean([p['accuracy'][c] for p in per])) for c in ('moderate', 'aggressive')},
+            'worst_cycle': {c: min(((p['accuracy'][c], f['cycle']) for p, f in zip(per, folds)))
+                            for c in ('moderate', 'aggressive')},
+            'worst_seed': {c: min(p['worst_seed'][c] for p in per) for c in ('moderate', 'aggressive')},
+            'level_counts': {str(lv): sum(p['level_counts'][str(lv)] for p in per) for lv in HIST_LEVELS},
+        }
+        summary[fit]['balanced'] = float(np.mean(list(summary[fit]['mean'].values())))
+    best = max(level_fits, key=lambda f: summary[f]['balanced'])
+    return {'cycles': list(cycles), 'train_drivers': list(train_drivers), 'eval_drivers': list(eval_drivers),
+            'seeds': int(seeds), 'features': list(features), 'folds': folds, 'summary': summary,
+            'best_level_fit': best}
+
+
+def format_loco(result) -> str:
+    """Markdown: one row per left-out cycle (accuracy per class, worst seed, per level fit) + mean / worst."""
+    fits = list(result['summary'])
+    pc = lambda v: '–' if v is None else f'{100 * v:.1f}'
+    head = '| left-out cycle | ' + ' | '.join(f'{f}: moderate / aggressive (worst seed) [%]' for f in fits) + ' |'
+    lines = [head, '|---|' + '---|' * len(fits)]
+    for fold in result['folds']:
+        cells = []
+        for f in fits:
+            r = fold['fits'][f]
+            cells.append(f"{pc(r['accuracy']['moderate'])} / {pc(r['accuracy']['aggressive'])} "
+                         f"({pc(r['worst_seed']['aggressive'])})")
+        lines.append(f"| {fold['cycle']} | " + ' | '.join(cells) + ' |')
+    lines.append('| **mean** | ' + ' | '.join(
+        f"**{pc(result['summary'][f]['mean']['moderate'])} / {pc(result['summary'][f]['mean']['aggressive'])}**"
+        for f in fits) + ' |')
+    lines.append('| worst cycle | ' + ' | '.join(
+        f"{pc(result['summary'][f]['worst_cycle']['moderate'][0])} ({result['summary'][f]['worst_cycle']['moderate'][1]})"
+        f" / {pc(result['summary'][f]['worst_cycle']['aggressive'][0])} "
+        f"({result['summary'][f]['worst_cycle']['aggressive'][1]})" for f in fits) + ' |')
+    lines.append('| levels −3…3 [% of periods] | ' + ' | '.join(
+        ' '.join(f"{100 * result['summary'][f]['level_counts'][str(lv)] / max(1, sum(result['summary'][f]['level_counts'].values())):.1f}"
+                 for lv in HIST_LEVELS) for f in fits) + ' |')
+    lines.append('')
+    lines.append(f"Training: drivers {', '.join(result['train_drivers'])} on the other cycles; scored: drivers "
+                 f"{', '.join(result['eval_drivers'])} on the left-out cycle; {result['seeds']} seeds each; features "
+                 f"{', '.join(result['features'])}. Best level fit (mean of the two class accuracies): "
+                 f"**{result['best_level_fit']}**.")
+    return '\n'.join(lines) + '\n'
+
+
+def _loco(argv):
+    p = argparse.ArgumentParser(prog='hev-style-loco', description=(
+        'Leave-one-cycle-out evaluation of the style recogniser: train on all cycles but one, score the held-out '
+        'drivers on the left-out one, for every level fit; writes JSON and a markdown table (the README\'s).'))
+    p.add_argument('--cycle', action='append', default=None, metavar='CYCLE',
+                   help=f"cycles (repeatable; default the shipped bus cycles {', '.join(BUS_CYCLES)})")
+    p.add_argument('--seeds', type=_positive_int, default=2, help='replicas per driver and cycle (default 2)')
+    p.add_argument('--features', default=','.join(DEFAULT_FEATURES), help='comma-separated features')
+    p.add_argument('--drivers-file', default=None, help='drivers YAML (default: config/drivers.yaml)')
+    p.add_argument('--json', default=None, help='write the results as JSON here')
+    p.add_argument('--markdown', default=None, help='write the markdown table here')
+    p.add_argument('-q', '--quiet', action='store_true', help='no progress lines')
+    a = p.parse_args(argv)
+    feats = check_feature_names(a.features)
+    res = loco(a.cycle or list(BUS_CYCLES), seeds=a.seeds, features=feats, drivers_file=a.drivers_file,
+               log=None if a.quiet else sys.stderr)
+    text = format_loco(res)
+    print(text, end='')
+    if a.json:
+        with open(a.json, 'w', encoding='utf-8') as fh:
+            json.dump(res, fh, indent=1, allow_nan=False)
+            fh.write('\n')
+        print(f'wrote {a.json}')
+    if a.markdown:
+        with open(a.markdown, 'w', encoding='utf-8') as fh:
+            fh.write(text)
+        print(f'wrote {a.markdown}')
     return 0
 
 
@@ -403,3 +569,8 @@ def train_main(argv=None) -> int:
 def eval_main(argv=None) -> int:
     """``hev-style-eval`` entry point; returns the exit status (0 ok, 2 user error)."""
     return _run(_eval, 'hev-style-eval', argv)
+
+
+def loco_main(argv=None) -> int:
+    """``hev-style-loco`` entry point; returns the exit status (0 ok, 2 user error)."""
+    return _run(_loco, 'hev-style-loco', argv)

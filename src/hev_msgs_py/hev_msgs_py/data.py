@@ -78,6 +78,13 @@ class StyleTruth(IntEnum):
 #: Driving-style levels of Eq. 24 / Table II plus 0 for standstill/idle (Eq. 25 note).
 STYLE_LEVELS = (-3, -2, -1, 0, 1, 2, 3)
 
+#: A sample counts as MOVING for style scoring when its speed exceeds this [m/s]: the ground truth of a recogniser
+#: period is the majority label of its moving samples, and a period without any has none (not scored). One
+#: definition for hev-run / hev-eval (hev_experiments.metrics) and hev-style-eval (hev_style_recognizer.dataset).
+#: 0.1 m/s: the standstill speed of the driver model (config/drivers.yaml, standstill_speed_mps) and of the cycle
+#: statistics; a bus creeping in a queue at 0.2 m/s is moving, a wheel-speed jitter at a stop is not.
+MOVING_SPEED_MPS = 0.1
+
 
 @dataclass(slots=True)
 class PedalSample:

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hev_msgs_py.data import MOVING_SPEED_MPS
+
 from .estimator import CLASSES
 from .tracker import ACCEL_ABS_MAX, BRAKE_RANGE, SPEED_RANGE, THROTTLE_RANGE, FeatureExtractor, StyleTracker
 
@@ -179,11 +181,12 @@ def track_recording(model, rec, period_s=1.0, idle_speed_mps=None):
     return tr, out
 
 
-def period_truth(rec, T_ns, idle_speed_mps):
+def period_truth(rec, T_ns, moving_speed_mps=MOVING_SPEED_MPS):
     """{period index j: truth} with truth = majority label (1 aggressive, 0 moderate) of the period's MOVING
-    (speed > idle) labelled samples; a tie or no such sample gives -1 (the period is not scored)."""
+    (speed > ``moving_speed_mps``, by default the contract's MOVING_SPEED_MPS, the definition hev-run / hev-eval
+    score with too) labelled samples; a tie or no such sample gives -1 (the period is not scored)."""
     sp = rec.speed
-    ok = np.isfinite(sp) & (sp > idle_speed_mps) & (rec.label >= 0)
+    ok = np.isfinite(sp) & (sp > moving_speed_mps) & (rec.label >= 0)
     if not np.any(ok):
         return {}
     j = rec.stamp_ns[ok] // T_ns
@@ -225,7 +228,7 @@ def evaluate(model, recs, period_s=1.0, idle_speed_mps=None, log=None):
     for rec in recs:
         t0 = time.perf_counter()
         tr, ests = track_recording(model, rec, period_s, idle_speed_mps)
-        truth_of = period_truth(rec, tr.T_ns, tr.idle_speed_mps)
+        truth_of = period_truth(rec, tr.T_ns)
         lv = [e.level for e in ests]
         truth = [truth_of.get(e.stamp_ns // tr.T_ns - 1, -1) for e in ests]
         res = {'name': rec.name, 'meta': dict(rec.meta), 'samples': len(rec), 'dropped': tr.dropped_by_reason}
@@ -241,6 +244,7 @@ def evaluate(model, recs, period_s=1.0, idle_speed_mps=None, log=None):
     total = _metrics(all_lv, all_tr)
     return {'period_s': float(period_s),
             'idle_speed_mps': float(model.idle_speed_mps if idle_speed_mps is None else idle_speed_mps),
+            'moving_speed_mps': MOVING_SPEED_MPS,
             'features': list(model.features_), 'levels': list(HIST_LEVELS), 'sources': sources, 'total': total}
 
 
@@ -251,7 +255,8 @@ def percent(x):
 
 def format_eval(result) -> str:
     lines = [f"Per-period accuracy (Eq. 26) at T = {result['period_s']:g} s, features "
-             f"{','.join(result['features'])}; truth = majority label of the period's moving samples; "
+             f"{','.join(result['features'])}; truth = majority label of the period's moving samples "
+             f"(speed > {MOVING_SPEED_MPS:g} m/s); "
              'idle periods (level 0) not scored',
              f"  {'source':<22s}{'periods':>8s}{'mod n':>8s}{'moderate':>10s}{'agg n':>8s}{'aggressive':>11s}"
              f"{'idle*':>7s}{'dropped':>9s}"]

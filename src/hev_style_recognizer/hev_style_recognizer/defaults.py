@@ -12,6 +12,9 @@ PARAMS_FILE = 'style_recognizer.yaml'
 #: extension, see :mod:`.tracker`): held-out accuracy 97.6 / 86.6 % (moderate / aggressive seconds) with it,
 #: 97.3 / 82.4 % with throttle,accel alone, short of the 85 % aggressive we aim for.
 DEFAULT_FEATURES = ('throttle', 'accel', 'log_pedal_rate')
+#: Level cuts of the shipped model (``estimator.LEVEL_FITS``): chosen by held-out accuracy, see README
+#: "The driving-style recogniser" (``hev-style-loco`` compares them).
+DEFAULT_LEVEL_FIT = 'normal'
 
 
 def default_model_path(config_dir=None) -> Path:

@@ -45,6 +45,17 @@ LEVELS = (-3, -2, -1, 1, 2, 3)
 #: Eq. 25 text: "the idle condition is meaningless and its driving level is 0".
 IDLE_LEVEL = 0
 _LEVELS_ARR = np.array(LEVELS, dtype=np.int64)
+#: How Delta P is cut into the six levels (``level_fit``):
+#: 'normal'       -- the paper's Table II: a normal fit N(mu, sigma) of Delta P, cuts at mu + k sigma, k = -2..2;
+#: 'atanh-normal' -- the same normal fit on z = artanh(Delta P) (Delta P lies in [-1, 1]; the transform stretches
+#:                   the ends, where a bimodal Delta P piles up), cuts tanh(mu_z + k sigma_z);
+#: 'quantile'     -- cuts at the quantiles of Delta P with the normal's probabilities Phi(k), k = -2..2: every level
+#:                   gets the share of training samples Table II's normal model promises it (2.3 / 13.6 / 34.1 %
+#:                   each side), whatever the shape of Delta P, so all six levels occur.
+LEVEL_FITS = ('normal', 'atanh-normal', 'quantile')
+#: artanh needs |Delta P| < 1; Delta P = +-1 exactly (all posteriors saturated) is pulled in by this much (artanh
+#: 1 - 1e-9 = 10.7: finite, and far beyond any cut of a fit).
+_ATANH_CLIP = 1e-9
 
 #: Default grid size: 2048 nodes.  With the Silverman bandwidths of realistic training sets (h >= ~1 % of the
 #: feature range) the node spacing is < h/20, which keeps the linear-interpolation + binning error of the
@@ -182,6 +193,8 @@ class StyleRecognizer:
         Table padding beyond the pooled training range of each feature, in (largest) bandwidths; default 6.
     idle_speed_mps : float
         A window whose mean speed is below this is idle -> level 0 (Eq. 25 text); default 0.5 m/s.
+    level_fit : 'normal' | 'atanh-normal' | 'quantile'
+        How Delta P is cut into levels (``LEVEL_FITS``); default 'normal' (Table II).
 
     Learned attributes (rows = classes_ order [moderate, aggressive], columns = features)
     ------------------
@@ -194,16 +207,17 @@ class StyleRecognizer:
 
     def __init__(self, features=('throttle', 'accel'), bandwidth='silverman', priors=None,
                  grid_points=DEFAULT_GRID_POINTS, grid_pad=DEFAULT_GRID_PAD,
-                 idle_speed_mps=DEFAULT_IDLE_SPEED_MPS):
+                 idle_speed_mps=DEFAULT_IDLE_SPEED_MPS, level_fit='normal'):
         self.features = features
         self.bandwidth = bandwidth
         self.priors = priors
         self.grid_points = grid_points
         self.grid_pad = grid_pad
         self.idle_speed_mps = idle_speed_mps
+        self.level_fit = level_fit
 
     # ---------------------------------------------------------------- sklearn plumbing
-    _PARAM_NAMES = ('features', 'bandwidth', 'priors', 'grid_points', 'grid_pad', 'idle_speed_mps')
+    _PARAM_NAMES = ('features', 'bandwidth', 'priors', 'grid_points', 'grid_pad', 'idle_speed_mps', 'level_fit')
 
     def get_params(self, deep=True):
         """Constructor parameters as a dict (scikit-learn API)."""
@@ -328,6 +342,8 @@ class StyleRecognizer:
         idle = self.idle_speed_mps
         if isinstance(idle, bool) or not isinstance(idle, Real) or not (math.isfinite(idle) and idle >= 0):
             raise ValueError(f'idle_speed_mps: got {idle!r}, expected a finite number >= 0 (m/s)')
+        if self.level_fit not in LEVEL_FITS:
+            raise ValueError(f'level_fit: got {self.level_fit!r}, expected one of {list(LEVEL_FITS)}')
         specs = self._bandwidth_spec(feats)
         priors = self._priors_from(counts.astype(float))
 
@@ -384,14 +400,14 @@ class StyleRecognizer:
         self._edges = None          # not usable for classification until the thresholds are set below
         self._build_delta_tables()
 
-        # ---- Delta P normal fit over all training samples (Eq. 24) and Table II thresholds
+        # ---- Delta P normal fit over all training samples (Eq. 24) and the level thresholds (Table II or level_fit)
         dp = self._delta_p_raw(X)
         self.mu_ = xm.mean(dp)
         self.sigma_ = xm.std(dp)
         if not self.sigma_ > 0.0:
             raise ValueError('fit: Delta P is constant over the training data (sigma = 0); the classes are '
                              'indistinguishable with these features/bandwidths')
-        self._set_thresholds(thresholds_table(self.mu_, self.sigma_))
+        self._set_thresholds(level_thresholds(dp, self.level_fit))
         return self
 
     # ---------------------------------------------------------------- derived tables
@@ -419,8 +435,10 @@ class StyleRecognizer:
 
     def _set_thresholds(self, thresholds):
         self.thresholds_ = np.asarray(thresholds, dtype=float)
-        # classification edges mu-2s, mu-s, mu, mu+s, mu+2s = lower bounds of levels -2, -1, 1, 2, 3
+        # classification edges (normal fit: mu-2s, mu-s, mu, mu+s, mu+2s) = lower bounds of levels -2, -1, 1, 2, 3
         self._edges = np.ascontiguousarray(self.thresholds_[1:, 0])
+        #: Delta P above this is aggressive (S > 0): mu for the normal fit (Table II), the median for 'quantile'
+        self.level_center_ = float(self._edges[2])
 
     def _restore(self, *, features, priors, n_samples, bandwidth, grid_lo, grid_hi, grids, weights, entropy,
                  mu, sigma, thresholds):
@@ -511,9 +529,10 @@ class StyleRecognizer:
         return int(lv) if lv.ndim == 0 else lv
 
     def predict(self, X):
-        """Label per sample: 1 (aggressive) iff the level is positive, i.e. Delta P > mu (Table II / Eq. 26)."""
+        """Label per sample: 1 (aggressive) iff the level is positive, i.e. Delta P > level_center_ (mu with the
+        paper's normal fit, Table II / Eq. 26)."""
         dp = self.delta_p(X)
-        return (dp > self.mu_).astype(np.int64)
+        return (dp > self.level_center_).astype(np.int64)
 
     def accuracy_per_class(self, X, y):
         """Eq. 26: lambda_c = correctly recognised samples of class c / all samples of class c.
@@ -666,4 +685,32 @@ def entropy_weights(entropy) -> np.ndarray:
 def thresholds_table(mu: float, sigma: float) -> np.ndarray:
     """Table II: (lower, upper] of Delta P for LEVELS (-3..3 without 0), cut at mu + k sigma, k = -3..3 (Eq. 24)."""
     cuts = mu + np.arange(-3, 4, dtype=float) * sigma   # mu-3s, mu-2s, mu-s, mu, mu+s, mu+2s, mu+3s
+    return np.stack([cuts[:-1], cuts[1:]], axis=1)
+
+
+def level_thresholds(dp, level_fit='normal') -> np.ndarray:
+    """(lower, upper] of Delta P for LEVELS from the training Delta P values ``dp`` (see ``LEVEL_FITS``).
+
+    'normal' is :func:`thresholds_table` of the normal fit (Table II).  The outermost intervals are nominal (the
+    outer levels take everything beyond them): mu +- 3 sigma for the normal fits, the range of ``dp`` for
+    'quantile'.  Deterministic on every machine (exactly rounded sums, correctly rounded artanh/tanh/erfc, sort).
+    """
+    dp = np.asarray(dp, dtype=float).ravel()
+    if level_fit == 'normal':
+        return thresholds_table(xm.mean(dp), xm.std(dp))
+    if level_fit == 'atanh-normal':
+        z = xm.atanh(np.clip(dp, -1.0 + _ATANH_CLIP, 1.0 - _ATANH_CLIP))
+        mu, sd = xm.mean(z), xm.std(z)
+        if not sd > 0.0:
+            raise ValueError('fit: artanh(Delta P) is constant over the training data')
+        cuts = xm.tanh(mu + np.arange(-3, 4, dtype=float) * sd)
+    elif level_fit == 'quantile':
+        probs = [xm.normal_cdf(k) for k in (-2, -1, 0, 1, 2)]
+        inner = np.quantile(np.sort(dp), probs)
+        cuts = np.concatenate([[dp.min()], inner, [dp.max()]])
+    else:
+        raise ValueError(f'level_fit: got {level_fit!r}, expected one of {list(LEVEL_FITS)}')
+    if not np.all(np.diff(cuts) > 0.0):
+        raise ValueError(f'fit: Delta P level cuts ({level_fit}) are not increasing: {cuts.tolist()}; the training '
+                         f'Delta P has too few distinct values')
     return np.stack([cuts[:-1], cuts[1:]], axis=1)

@@ -108,3 +108,29 @@ def convolve_same_centered(signal, kernel) -> np.ndarray:
     for t in order:
         out += padded[t:t + n] * krev[t]
     return out
+
+
+_atanh = _CTX.atanh
+_tanh = _CTX.tanh
+_erfc = _CTX.erfc
+
+
+def atanh(x) -> np.ndarray:
+    """Correctly rounded artanh element-wise, |x| < 1 (each distinct value evaluated once)."""
+    a = np.asarray(x, dtype=float)
+    if a.size and not np.all(np.abs(a) < 1.0):
+        raise ValueError('exactmath.atanh: arguments must lie in (-1, 1)')
+    uniq, inv = np.unique(a.ravel(), return_inverse=True)
+    vals = np.array([float(_atanh(v)) for v in uniq.tolist()], dtype=float)
+    return vals[inv].reshape(a.shape)
+
+
+def tanh(x) -> np.ndarray:
+    """Correctly rounded tanh element-wise."""
+    a = np.asarray(x, dtype=float)
+    return np.array([float(_tanh(v)) for v in a.ravel().tolist()], dtype=float).reshape(a.shape)
+
+
+def normal_cdf(k: float) -> float:
+    """Phi(k) = erfc(-k / sqrt 2) / 2 of the standard normal, correctly rounded erfc."""
+    return float(_erfc(-float(k) / math.sqrt(2.0))) / 2.0

@@ -9,7 +9,8 @@ File layout (schema ``hev_style_recognizer.StyleRecognizer``, version 1)::
       "params": {...constructor parameters...},
       "classes": [0, 1], "n_samples": [N_mod, N_agg], "priors": [p_mod, p_agg],
       "bandwidth": [[h_mod_j...], [h_agg_j...]], "weights": [[...], [...]], "entropy": [[...], [...]],
-      "mu": ..., "sigma": ..., "thresholds": [[lower, upper] for S in -3,-2,-1,1,2,3],
+      "mu": ..., "sigma": ...,          # the normal fit of Delta P (Table II), whatever params.level_fit is
+      "thresholds": [[lower, upper] for S in -3,-2,-1,1,2,3],   # cut by params.level_fit ('normal' if absent)
       "grid": {"points": G, "lo": [...J], "hi": [...J],
                "density": {"moderate": {"<feature>": [G floats]}, "aggressive": {...}}}
     }
@@ -27,7 +28,7 @@ import tempfile
 
 import numpy as np
 
-from .estimator import CLASSES, NotFittedError, StyleRecognizer, thresholds_table
+from .estimator import CLASSES, LEVEL_FITS, NotFittedError, StyleRecognizer, thresholds_table
 
 SCHEMA = 'hev_style_recognizer.StyleRecognizer'
 VERSION = 1
@@ -70,6 +71,7 @@ def to_dict(model: StyleRecognizer) -> dict:
         'grid_points': int(params['grid_points']),
         'grid_pad': float(params['grid_pad']),
         'idle_speed_mps': float(params['idle_speed_mps']),
+        'level_fit': str(params['level_fit']),
     }
     return {
         'schema': SCHEMA,
@@ -201,10 +203,20 @@ def from_dict(d, path='<dict>') -> StyleRecognizer:
     if not sigma > 0:
         raise ModelFileError(path, f"key 'sigma': must be > 0, got {sigma!r}")
     thr = _array(_get(d, 'thresholds', path), (6, 2), path, 'thresholds')
-    expect = thresholds_table(mu, sigma)
-    if not np.allclose(thr, expect, rtol=0, atol=1e-9 * max(1.0, abs(mu) + 3 * sigma)):
-        raise ModelFileError(path, "key 'thresholds': inconsistent with mu + k*sigma (Table II); "
-                                   f'expected {expect.tolist()}')
+    params = d.get('params', {})
+    if not isinstance(params, dict):
+        raise ModelFileError(path, "key 'params': must be an object")
+    level_fit = params.get('level_fit', 'normal')      # files written before level_fit existed: Table II
+    if level_fit not in LEVEL_FITS:
+        raise ModelFileError(path, f"key 'params.level_fit': got {level_fit!r}, expected one of {list(LEVEL_FITS)}")
+    if level_fit == 'normal':
+        expect = thresholds_table(mu, sigma)
+        if not np.allclose(thr, expect, rtol=0, atol=1e-9 * max(1.0, abs(mu) + 3 * sigma)):
+            raise ModelFileError(path, "key 'thresholds': inconsistent with mu + k*sigma (Table II); "
+                                       f'expected {expect.tolist()}')
+    elif not (np.all(thr[:, 1] > thr[:, 0]) and np.array_equal(thr[1:, 0], thr[:-1, 1])):
+        raise ModelFileError(path, "key 'thresholds': expected six increasing, contiguous (lower, upper] intervals, "
+                                   f'got {thr.tolist()}')
     grid = _get(d, 'grid', path)
     G = _get(grid, 'points', path, 'grid')
     if isinstance(G, bool) or not isinstance(G, int) or G < 16:
@@ -222,10 +234,7 @@ def from_dict(d, path='<dict>') -> StyleRecognizer:
             dens[m, j] = _array(_get(cd, f, path, f'grid.density.{cname}'), (G,), path, key, nonneg=True)
             if not dens[m, j].max() > 0:
                 raise ModelFileError(path, f"key '{key}': density table is all zero")
-    params = d.get('params', {})
-    if not isinstance(params, dict):
-        raise ModelFileError(path, "key 'params': must be an object")
-    kwargs = {'features': tuple(feats)}
+    kwargs = {'features': tuple(feats), 'level_fit': level_fit}
     for k in ('bandwidth', 'priors', 'grid_points', 'grid_pad', 'idle_speed_mps'):
         if k in params:
             kwargs[k] = params[k]

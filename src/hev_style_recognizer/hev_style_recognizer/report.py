@@ -14,12 +14,15 @@ def format_table(model) -> str:
     if getattr(model, '_edges', None) is None:
         raise NotFittedError('format_table: the model is not fitted')
     thr = {lv: tuple(model.thresholds_[i]) for i, lv in enumerate(LEVELS)}
-    lines = ['Driving-style levels (Table II): Delta P = P(agg|x) - P(mod|x), '
-             f'N(mu={model.mu_:.4f}, sigma={model.sigma_:.4f})']
+    fit = getattr(model, 'level_fit', 'normal')
+    how = {'normal': 'cut at mu + k sigma (Table II)', 'atanh-normal': 'cut at tanh(mu_z + k sigma_z) of a normal fit '
+           'of artanh(Delta P)', 'quantile': 'cut at the Delta P quantiles Phi(k), k = -2..2'}.get(fit, fit)
+    lines = ['Driving-style levels: Delta P = P(agg|x) - P(mod|x), '
+             f'N(mu={model.mu_:.4f}, sigma={model.sigma_:.4f}); level_fit {fit!r}: {how}']
     for group in (_PAPER_ORDER[:3], _PAPER_ORDER[3:]):
         lines.append('  S        ' + ''.join(f'{lv:>20d}' for lv in group))
         lines.append('  Delta P  ' + ''.join(f'{"(%.4f, %.4f]" % thr[lv]:>20s}' for lv in group))
-    lines.append('  (S = -3 also below mu-3sigma, S = 3 also above mu+3sigma; idle windows S = 0)')
+    lines.append('  (S = -3 also below, S = 3 also above the outer bounds; idle windows S = 0)')
     feats = list(model.features_)
     width = max(10, *(len(f) + 2 for f in feats))
     lines.append('')

@@ -32,18 +32,33 @@ def test_normal_fit_is_table_ii(models):
         assert np.array_equal(m[f].weights_, m['normal'].weights_)
 
 
-def test_quantile_fit_gives_the_normal_shares_on_training_data(models):
+def test_quantile_fit_keeps_the_sign_boundary_and_gives_the_normal_shares_per_side(models):
     m, X, _ = models
-    dp = m['quantile'].delta_p(X)
-    lv = m['quantile'].level_from_delta_p(dp)
-    share = {v: float(np.mean(lv == v)) for v in LEVELS}
+    q = m['quantile']
+    assert q.level_center_ == q.mu_                       # same sign decisions as Table II's fit
+    dp = q.delta_p(X)
+    lv = q.level_from_delta_p(dp)
     phi = lambda k: 0.5 * math.erfc(-k / math.sqrt(2))
-    expect = {-3: phi(-2), -2: phi(-1) - phi(-2), -1: 0.5 - phi(-1), 1: 0.5 - phi(-1), 2: phi(-1) - phi(-2),
-              3: phi(-2)}
-    for v in LEVELS:
-        assert share[v] == pytest.approx(expect[v], abs=2e-3), (v, share)
-    assert m['quantile'].level_center_ == pytest.approx(float(np.median(dp)), abs=1e-12)
-    assert m['quantile'].thresholds_[0, 0] == dp.min() and m['quantile'].thresholds_[-1, 1] == dp.max()
+    for side in (-1, 1):
+        on = lv[np.sign(lv) == side]
+        shares = [float(np.mean(np.abs(on) == k)) for k in (1, 2, 3)]
+        np.testing.assert_allclose(shares, [1 - 2 * phi(-1), 2 * (phi(-1) - phi(-2)), 2 * phi(-2)], atol=2e-3)
+    assert q.thresholds_[0, 0] == dp.min() and q.thresholds_[-1, 1] == dp.max()
+    assert np.array_equal(q.predict(X), m['normal'].predict(X))
+
+
+def test_quantile_fit_on_window_means():
+    X, y = bimodal_data()
+    groups = np.arange(X.shape[0]) // 50                  # 50-sample windows (one class each)
+    q = StyleRecognizer(level_fit='quantile').fit(X, y, groups=groups)
+    means = X.reshape(-1, 50, 2).mean(axis=1)
+    lv = q.level_from_delta_p(q.delta_p(means))
+    assert set(np.unique(lv).tolist()) == set(LEVELS)
+    assert q.thresholds_[-1, 1] == pytest.approx(q.delta_p(means).max(), abs=1e-12)
+    n = StyleRecognizer(level_fit='normal').fit(X, y, groups=groups)      # ignored by the other fits
+    assert np.array_equal(n.thresholds_, StyleRecognizer().fit(X, y).thresholds_)
+    with pytest.raises(ValueError, match='groups must be an integer array'):
+        StyleRecognizer(level_fit='quantile').fit(X, y, groups=groups[:-1])
 
 
 def test_bimodal_delta_p_makes_the_normal_outer_levels_unreachable_but_not_the_others(models):

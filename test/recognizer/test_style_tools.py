@@ -41,7 +41,9 @@ def csvs(tmp_path):
 def test_train_and_eval_on_csv(tmp_path, csvs, capsys):
     mod, agg, mod_test, agg_test = csvs
     out = tmp_path / 'model.json'
-    assert train_main(['-q', '--features', 'throttle,accel', str(mod), str(agg), '-o', str(out)]) == 0
+    # perfectly separated synthetic classes: Delta P is exactly -1 / +1, no quantile cuts exist (error below)
+    assert train_main(['-q', '--level-fit', 'normal', '--features', 'throttle,accel', str(mod), str(agg), '-o',
+                       str(out)]) == 0
     text = capsys.readouterr().out
     assert 'Table II' in text and 'weights moderate' in text
     m = model_io.load(out)
@@ -94,7 +96,8 @@ def test_bag_input_labels_from_ground_truth(tmp_path):
     assert rec.throttle[100] == float(np.float32(0.7 + 0.01)) and rec.accel[100] == 0.1
     assert load_bag(tmp_path / 'bag', 0).label.tolist() == [0] * 150
     out = tmp_path / 'm.json'
-    assert train_main(['-q', '--features', 'throttle', str(tmp_path / 'bag'), '-o', str(out)]) == 0
+    assert train_main(['-q', '--level-fit', 'normal', '--features', 'throttle', str(tmp_path / 'bag'), '-o',
+                       str(out)]) == 0
     assert model_io.load(out).n_samples_.tolist() == [75, 75]
 
 
@@ -107,6 +110,7 @@ def test_bag_input_labels_from_ground_truth(tmp_path):
     (['{notes}'], 'unsupported input'),
     ([], 'no training data'),
     (['--features', 'throttle,mood', '{mod}'], 'unknown feature'),
+    (['--features', 'throttle,accel', '{mod}', '{agg}'], "use level_fit 'normal'"),
 ])
 def test_train_errors_are_one_line_exit_2(tmp_path, csvs, capsys, argv, message):
     bad_bag = tmp_path / 'broken.mcap'
@@ -115,7 +119,7 @@ def test_train_errors_are_one_line_exit_2(tmp_path, csvs, capsys, argv, message)
     bad_csv.write_text('throttle,accel,speed,label\n0.1,0.0,5,0\n0.1,zero,5,0\n')
     notes = tmp_path / 'notes.txt'
     notes.write_text('x')
-    argv = [a.format(mod=csvs[0], bad_bag=bad_bag, bad_csv=bad_csv, notes=notes) for a in argv]
+    argv = [a.format(mod=csvs[0], agg=csvs[1], bad_bag=bad_bag, bad_csv=bad_csv, notes=notes) for a in argv]
     assert train_main(['-q', *argv, '-o', str(tmp_path / 'm.json')]) == 2
     err = capsys.readouterr().err
     assert err.startswith('hev-style-train: error: ') and message in err and err.count('\n') == 1

@@ -11,10 +11,13 @@ Inputs (both tools, any mix):
   the contract, joined by stamp exactly as the node joins them; labels from ``Joy.buttons[0]`` (ground truth);
 * ``PATH:aggressive`` / ``PATH:moderate`` -- the same with every sample labelled so;
 * ``--driver NAME`` (repeatable, shell-style patterns such as ``'train-*'`` allowed) -- the named driver of
-  config/drivers.yaml simulated offline on the CCBC in the graph's closed loop (:func:`closed_loop_samples`:
+  config/drivers.yaml simulated offline on each ``--cycle`` (hev-style-train: the shipped bus cycles
+  ``BUS_CYCLES``; hev-style-eval: the CCBC) in the graph's closed loop (:func:`closed_loop_samples`:
   ``hev_plant_sim.loop.PlantLoop`` + the ECMS core, strategy 'ecms'), giving exactly the samples the
   style_recognizer node receives (pedal of stamp k as carried by Joy, float32, with the acceleration and speed
-  of stamp k); deterministic (the driver's own seed).
+  of stamp k); deterministic (the driver's own seed; ``--seeds N`` adds replicas with seeds + r * SEED_STRIDE).
+
+``hev-style-loco``: leave-one-cycle-out evaluation over the bus cycles for every level fit (the README's table).
 
 Regenerate the shipped default model bit-identically (test/recognizer/test_style_tools.py checks this)::
 
@@ -24,12 +27,13 @@ Feature choice of the shipped model (``hev_style_recognizer.defaults.DEFAULT_FEA
 acceleration plus ``log_pedal_rate`` (see :mod:`hev_style_recognizer.tracker`).  Why: the project's target is >= 90 % moderate and >= 85 % aggressive
 seconds on the five held-out drivers.  With the driver model of config/drivers.yaml (aggressive style:
 action-point following, i.e. gas/brake oscillation around the lead and hard launches, which gives the wide
-aggressive throttle and acceleration distributions of the paper's Fig. 10) the paper's two features reach
-97.3 % moderate / 82.4 % aggressive seconds (paper: 87.01 / 69.61 %), short of the 85 %: the misread aggressive
+aggressive throttle and acceleration distributions of the paper's Fig. 10) the paper's two features stay short
+of the 85 % aggressive (measured on the v1 bus and driver model: 97.3 / 82.4 %; paper: 87.01 / 69.61 %): the misread aggressive
 seconds are mostly those that straddle a gas/brake switch (their 1-s means look calm) and (near-)full-throttle
 seconds with only 0.1-0.4 m/s^2 of acceleration (the entropy weights give accel ~0.8 of the vote).  ``log_pedal_rate``
 (pedal activity and jerk are established aggressiveness indicators, e.g. Murphey et al., "Driver's style
-classification using jerk analysis", IEEE CIVVS 2009) lifts this to 97.6 % / 86.6 %.  The paper's pair stays
+classification using jerk analysis", IEEE CIVVS 2009) lifts it above the target (the current figures are
+generated: README "The driving-style recogniser", ``hev-style-eval --markdown``).  The paper's pair stays
 available: ``--features throttle,accel``.
 
 Errors in the inputs (missing file, corrupt bag, unknown driver, bad label suffix, bad CSV) print one line
@@ -184,15 +188,19 @@ def closed_loop_samples(driver, cycle, vehicle=None, params=None, t_end=None):
     ctrl = EcmsController(vehicle, params)
     n = loop.n_steps
     st, th, br, ac, sp, lb = ([0] * n, [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n, [0] * n)
+    dv, lag = [0.0] * n, [0.0] * n
     observe, apply, step = loop.observe, loop.apply, ctrl.step
     for k in range(n):
         obs = observe()
         ped = as_received_pedal(obs.pedal)
         mot = obs.motion
+        dv[k], lag[k] = mot.speed - obs.lead_speed, obs.lead_position - mot.distance
         r = step(ped.throttle, ped.brake, mot.speed, obs.powertrain.gear, as_received_battery(obs.battery).soc)
         apply(TorqueCommand(ped.stamp_ns, r.t_engine, r.t_motor, r.t_friction_brake_wheel, r.engine_on))
         st[k], th[k], br[k], ac[k], sp[k], lb[k] = (ped.stamp_ns, ped.throttle, ped.brake, mot.accel, mot.speed,
                                                     ped.style_truth)
+    loop.tracking = {'speed_rms_kmh': 3.6 * math.sqrt(math.fsum(x * x for x in dv) / max(1, n)),
+                     'max_lag_m': max(lag) if lag else 0.0}
     return (np.array(st, dtype=np.int64), np.array(th), np.array(br), np.array(ac), np.array(sp),
             np.array(lb, dtype=np.int8)), loop
 
@@ -214,11 +222,12 @@ def simulate_driver(name, drivers_file=None, cycle='ccbc', replica=0) -> Recordi
     driver = load_driver(name, drivers_file)
     driver.seed = int(driver.seed) + int(replica) * SEED_STRIDE
     cyc = load_cycle(cycle)
-    (stamps, thr, brk, acc, spd, lab), _ = closed_loop_samples(driver, cyc)
+    (stamps, thr, brk, acc, spd, lab), loop = closed_loop_samples(driver, cyc)
     cname = getattr(cyc, 'name', str(cycle))
     label = name if (cname == 'ccbc' and replica == 0) else f'{name}@{cname}' + (f'#{replica}' if replica else '')
     rec = Recording(label, stamps, thr, brk, acc, spd, lab,
-                    {'kind': 'driver', 'driver': name, 'seed': driver.seed, 'cycle': cname, 'controller': 'ecms'})
+                    {'kind': 'driver', 'driver': name, 'seed': driver.seed, 'cycle': cname, 'controller': 'ecms',
+                     'tracking': loop.tracking})
     _CACHE[key] = rec
     return rec
 
@@ -282,7 +291,7 @@ def _positive_int(text):
     return v
 
 
-def _common_args(p):
+def _common_args(p, default_cycles=('ccbc',)):
     p.add_argument('inputs', nargs='*', metavar='INPUT',
                    help='CSV file or bag (directory or .mcap), optionally PATH:aggressive / PATH:moderate')
     p.add_argument('--driver', action='append', default=[], metavar='NAME',
@@ -290,7 +299,8 @@ def _common_args(p):
                         "'train-*' allowed)")
     p.add_argument('--drivers-file', default=None, help='drivers YAML (default: config/drivers.yaml)')
     p.add_argument('--cycle', action='append', default=None, metavar='CYCLE',
-                   help='cycle name or CSV for --driver (repeatable: every driver drives every cycle; default: ccbc)')
+                   help='cycle name or CSV for --driver (repeatable: every driver drives every cycle; default: '
+                        f"{', '.join(default_cycles)})")
     p.add_argument('--seeds', type=_positive_int, default=1,
                    help=f"replicas per driver and cycle, seeds s, s + {SEED_STRIDE}, ... (s = the driver's own; "
                         'default 1)')
@@ -301,7 +311,7 @@ def _train(argv):
     p = argparse.ArgumentParser(prog='hev-style-train', description=(
         'Fit the driving-style recogniser (KDE + Bayes + entropy weights, paper Sec. III) on labelled data and '
         'write the model JSON. Training samples: moving samples (speed above the idle threshold).'))
-    _common_args(p)
+    _common_args(p, BUS_CYCLES)
     p.add_argument('-o', '--output', default=None, help='model JSON to write (default: print only)')
     p.add_argument('--features', default=','.join(DEFAULT_FEATURES),
                    help=f"comma-separated features (default {','.join(DEFAULT_FEATURES)}; the paper's: "
@@ -319,14 +329,14 @@ def _train(argv):
     if not a.inputs and not a.driver:
         raise InputError('no training data: give CSV files / bags and/or --driver NAME')
     log = None if a.quiet else sys.stderr
-    recs = gather(a.inputs, a.driver, a.drivers_file, a.cycle or ['ccbc'], log, a.seeds)
-    X, y = training_samples(recs, feats, a.idle_speed)
+    recs = gather(a.inputs, a.driver, a.drivers_file, a.cycle or list(BUS_CYCLES), log, a.seeds)
+    X, y, groups = training_samples(recs, feats, a.idle_speed, period_s=1.0)
     n_mod, n_agg = int(np.sum(y == 0)), int(np.sum(y == 1))
     if n_mod < 2 or n_agg < 2:
         raise InputError(f'not enough labelled moving samples: moderate={n_mod}, aggressive={n_agg} '
                          f'(each class needs >= 2)')
     model = StyleRecognizer(features=feats, bandwidth=a.bandwidth, idle_speed_mps=a.idle_speed,
-                            level_fit=a.level_fit).fit(X, y)
+                            level_fit=a.level_fit).fit(X, y, groups)
     print(f'trained on {len(recs)} input(s): {n_mod} moderate + {n_agg} aggressive moving samples, '
           f'features {",".join(feats)}')
     for m, cname in enumerate(('moderate', 'aggressive')):
@@ -382,6 +392,41 @@ def plot_eval(result, path):
     plt.close(fig)
 
 
+def format_model_line(model, name='style_model.json') -> str:
+    """One markdown line: the model's features, training size, weights (Eq. 20), mu, sigma (Eq. 24), level cuts."""
+    feats = list(model.features_)
+    w = '; '.join(f"{cname}: " + ', '.join(f'{f} {model.weights_[m, j]:.3f}' for j, f in enumerate(feats))
+                  for m, cname in enumerate(('moderate', 'aggressive')))
+    cuts = ', '.join(f'{v:.3f}' for v in model.thresholds_[1:, 0])
+    return (f"Model `{name}`: features {', '.join(feats)}; {int(model.n_samples_[0])} moderate + "
+            f'{int(model.n_samples_[1])} aggressive training samples; entropy weights (Eq. 20) {w}; ΔP normal fit '
+            f'μ = {model.mu_:.4f}, σ = {model.sigma_:.4f}; level fit `{model.level_fit}`, cuts between −3…3 at '
+            f'{cuts}.')
+
+
+def format_eval_markdown(result, model, lambda_style) -> str:
+    """The README's recogniser table: per held-out source the scored seconds, Eq. 26 accuracy and the level counts;
+    the model's weights, mu, sigma and level cuts; the equivalence-factor offsets lambda*S the levels reach."""
+    pc = lambda v: '–' if v is None else f'{100 * v:.1f} %'
+    lv_nz = [lv for lv in HIST_LEVELS]
+    lines = ['| driver (cycle) | moderate s | moderate | aggressive s | aggressive | periods at S = '
+             + ' / '.join(f'{lv:+d}' if lv else '0' for lv in lv_nz) + ' |', '|---|---|---|---|---|---|']
+    rows = [(f"{src['name']} ({src['meta'].get('cycle', src['meta'].get('kind', ''))})", src)
+            for src in result['sources']] + [('**all**', result['total'])]
+    for name, src in rows:
+        cnt = [sum(src['confusion'][c][str(lv)] for c in ('moderate', 'aggressive')) for lv in lv_nz]
+        lines.append(f"| {name} | {src['scored_periods']['moderate']} | {pc(src['accuracy']['moderate'])} | "
+                     f"{src['scored_periods']['aggressive']} | {pc(src['accuracy']['aggressive'])} | "
+                     + ' / '.join(str(c) for c in cnt) + ' |')
+    tot = result['total']['confusion']
+    used = [lv for lv in HIST_LEVELS if lv and any(tot[c][str(lv)] for c in ('moderate', 'aggressive'))]
+    lines += ['', format_model_line(model, os.path.basename(result.get('model', 'style_model.json'))),
+              f"Levels that occur: {', '.join(f'{lv:+d}' for lv in used) or 'none'}"
+              + (f"; with λ = {lambda_style:g} (Eq. 30) the equivalence factor moves by "
+                 f"{lambda_style * min(used):+.2f} … {lambda_style * max(used):+.2f} around s0." if used else '.')]
+    return '\n'.join(lines) + '\n'
+
+
 def _eval(argv):
     p = argparse.ArgumentParser(prog='hev-style-eval', description=(
         'Score a style model per period (Eq. 25-26) on labelled data with the same StyleTracker as the node. '
@@ -393,6 +438,7 @@ def _eval(argv):
                    help="idle threshold [m/s] (default: the model's)")
     p.add_argument('--json', default=None, help='write the results as JSON here')
     p.add_argument('--png', default=None, help='write a Fig.-11-style PNG here')
+    p.add_argument('--markdown', default=None, help="write the README's recogniser table (markdown) here")
     a = p.parse_args(argv)
     model_path = a.model if a.model else os.fspath(default_model_path())
     model = model_io.load(model_path)
@@ -414,6 +460,10 @@ def _eval(argv):
     if a.png:
         plot_eval(result, a.png)
         print(f'wrote {a.png}')
+    if a.markdown:
+        with open(a.markdown, 'w', encoding='utf-8') as fh:
+            fh.write(format_eval_markdown(result, model, _ecms_params().lambda_style))
+        print(f'wrote {a.markdown}')
     return 0
 
 
@@ -453,11 +503,11 @@ def loco(cycles, train_drivers=TRAIN_DRIVERS, eval_drivers=DEFAULT_EVAL_DRIVERS,
         t0 = time.perf_counter()
         train = gather([], list(train_drivers), drivers_file, [c for c in cycles if c != held], None, seeds)
         test = gather([], list(eval_drivers), drivers_file, [held], None, seeds)
-        X, y = training_samples(train, features, 0.5)
+        X, y, groups = training_samples(train, features, 0.5, period_s=1.0)
         fold = {'cycle': held, 'train_samples': {'moderate': int(np.sum(y == 0)), 'aggressive': int(np.sum(y == 1))},
                 'fits': {}}
         for fit in level_fits:
-            model = StyleRecognizer(features=features, level_fit=fit).fit(X, y)
+            model = StyleRecognizer(features=features, level_fit=fit).fit(X, y, groups)
             fold['fits'][fit] = _fold_scores(model, test)
         folds.append(fold)
         acc = fold['fits'][level_fits[0]]['accuracy']
@@ -474,10 +524,22 @@ def loco(cycles, train_drivers=TRAIN_DRIVERS, eval_drivers=DEFAULT_EVAL_DRIVERS,
             'level_counts': {str(lv): sum(p['level_counts'][str(lv)] for p in per) for lv in HIST_LEVELS},
         }
         summary[fit]['balanced'] = float(np.mean(list(summary[fit]['mean'].values())))
-    best = max(level_fits, key=lambda f: summary[f]['balanced'])
+        summary[fit]['levels_occurring'] = sum(1 for lv in HIST_LEVELS if lv and summary[fit]['level_counts'][str(lv)])
+    # held-out score: the mean of the two class accuracies (Eq. 26); a tie (the quantile fit keeps Table II's sign
+    # boundary, so it ties with 'normal' by construction) goes to the fit under which more of the six levels occur
+    best = max(level_fits, key=lambda f: (summary[f]['balanced'], summary[f]['levels_occurring']))
+    tracking, names = {}, []
+    for key, rec in sorted(((k, v) for k, v in _CACHE.items() if k[0] == 'sim' and k[3] in cycles),
+                           key=lambda kv: (kv[0][1], cycles.index(kv[0][3]), kv[0][4])):
+        if rec.meta['cycle'] not in names:
+            names.append(rec.meta['cycle'])
+        t = tracking.setdefault(rec.meta['driver'], {}).setdefault(rec.meta['cycle'], {'speed_rms_kmh': 0.0,
+                                                                                         'max_lag_m': 0.0})
+        t['speed_rms_kmh'] = max(t['speed_rms_kmh'], rec.meta['tracking']['speed_rms_kmh'])
+        t['max_lag_m'] = max(t['max_lag_m'], rec.meta['tracking']['max_lag_m'])
     return {'cycles': list(cycles), 'train_drivers': list(train_drivers), 'eval_drivers': list(eval_drivers),
             'seeds': int(seeds), 'features': list(features), 'folds': folds, 'summary': summary,
-            'best_level_fit': best}
+            'best_level_fit': best, 'tracking': tracking, 'tracking_cycles': names}
 
 
 def format_loco(result) -> str:
@@ -508,6 +570,14 @@ def format_loco(result) -> str:
                  f"{', '.join(result['eval_drivers'])} on the left-out cycle; {result['seeds']} seeds each; features "
                  f"{', '.join(result['features'])}. Best level fit (mean of the two class accuracies): "
                  f"**{result['best_level_fit']}**.")
+    if result.get('tracking'):
+        cyc = result['tracking_cycles']
+        lines += ['', 'Speed tracking of the lead (every driver on every cycle, worst seed): speed RMS error [km/h] / '
+                  'largest distance behind the lead [m] (the following gap included)', '',
+                  '| driver | ' + ' | '.join(cyc) + ' |', '|---|' + '---|' * len(cyc)]
+        for drv, per in result['tracking'].items():
+            lines.append(f'| {drv} | ' + ' | '.join(
+                f"{per[c]['speed_rms_kmh']:.1f} / {per[c]['max_lag_m']:.0f}" if c in per else '–' for c in cyc) + ' |')
     return '\n'.join(lines) + '\n'
 
 
@@ -522,13 +592,26 @@ def _loco(argv):
     p.add_argument('--drivers-file', default=None, help='drivers YAML (default: config/drivers.yaml)')
     p.add_argument('--json', default=None, help='write the results as JSON here')
     p.add_argument('--markdown', default=None, help='write the markdown table here')
+    p.add_argument('--write-model', default=None, metavar='PATH',
+                   help='also write the model trained on ALL the cycles (the default level fit, 1 seed: what '
+                        'hev-style-train --driver ... --cycle ... writes), reusing the simulations')
     p.add_argument('-q', '--quiet', action='store_true', help='no progress lines')
     a = p.parse_args(argv)
     feats = check_feature_names(a.features)
-    res = loco(a.cycle or list(BUS_CYCLES), seeds=a.seeds, features=feats, drivers_file=a.drivers_file,
-               log=None if a.quiet else sys.stderr)
+    cycles = a.cycle or list(BUS_CYCLES)
+    log = None if a.quiet else sys.stderr
+    res = loco(cycles, seeds=a.seeds, features=feats, drivers_file=a.drivers_file, log=log)
     text = format_loco(res)
     print(text, end='')
+    if res['best_level_fit'] != DEFAULT_LEVEL_FIT:
+        print(f"note: the best level fit on these folds is {res['best_level_fit']!r}, the default is "
+              f'{DEFAULT_LEVEL_FIT!r} (hev_style_recognizer.defaults.DEFAULT_LEVEL_FIT)')
+    if a.write_model:
+        recs = gather([], list(TRAIN_DRIVERS), a.drivers_file, cycles, log, 1)
+        X, y, groups = training_samples(recs, feats, 0.5, period_s=1.0)
+        model = StyleRecognizer(features=feats, level_fit=DEFAULT_LEVEL_FIT).fit(X, y, groups)
+        model_io.save(model, a.write_model)
+        print(f'wrote {a.write_model}')
     if a.json:
         with open(a.json, 'w', encoding='utf-8') as fh:
             json.dump(res, fh, indent=1, allow_nan=False)

@@ -139,14 +139,18 @@ def load_csv(path, label=None) -> Recording:
 # --------------------------------------------------------------------------------------------------------------
 # training
 # --------------------------------------------------------------------------------------------------------------
-def training_samples(recs, features, idle_speed_mps):
+def training_samples(recs, features, idle_speed_mps, period_s=None):
     """(X, y): the MOVING (speed > idle), labelled samples accepted by the tracker's validity rules, with their
-    features computed by the tracker's FeatureExtractor (so training sees what the tracker sees)."""
-    Xs, ys = [], []
-    for rec in recs:
+    features computed by the tracker's FeatureExtractor (so training sees what the tracker sees).
+
+    With ``period_s`` also the window id of each sample, (X, y, groups): one id per recording and period of
+    ``period_s`` (Eq. 25's windows; for ``StyleRecognizer.fit(X, y, groups)``)."""
+    T_ns = None if period_s is None else int(round(float(period_s) * 1e9))
+    Xs, ys, gs = [], [], []
+    for r_i, rec in enumerate(recs):
         fx = FeatureExtractor(features)
         push = fx.push
-        rows, labs = [], []
+        rows, labs, per = [], [], []
         st, th, ac, sp, br, lb = (rec.stamp_ns.tolist(), rec.throttle.tolist(), rec.accel.tolist(),
                                   rec.speed.tolist(), rec.brake.tolist(), rec.label.tolist())
         for i in range(len(st)):
@@ -154,14 +158,23 @@ def training_samples(recs, features, idle_speed_mps):
             if row is not None and lb[i] >= 0 and sp[i] > idle_speed_mps:
                 rows.append(row)
                 labs.append(lb[i])
+                per.append(st[i])
         if rows:
             X = np.array(rows, dtype=float)
             ok = np.all(np.isfinite(X), axis=1)
             Xs.append(X[ok])
             ys.append(np.array(labs, dtype=np.int64)[ok])
+            if T_ns is not None:
+                gs.append(r_i * _GROUP_STRIDE + np.array(per, dtype=np.int64)[ok] // T_ns)
     if not Xs:
-        return np.empty((0, len(features))), np.empty(0, dtype=np.int64)
-    return np.vstack(Xs), np.concatenate(ys)
+        empty = (np.empty((0, len(features))), np.empty(0, dtype=np.int64))
+        return empty if T_ns is None else empty + (np.empty(0, dtype=np.int64),)
+    out = (np.vstack(Xs), np.concatenate(ys))
+    return out if T_ns is None else out + (np.concatenate(gs),)
+
+
+#: window ids: recording index * this + period index (10^9 periods = 31 years of 1-s periods per recording)
+_GROUP_STRIDE = 1_000_000_000
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -9,12 +9,12 @@ MODEL_FILE = 'style_model.json'
 PARAMS_FILE = 'style_recognizer.yaml'
 
 #: Features of the shipped model: the paper's throttle and acceleration (Sec. III) plus ``log_pedal_rate`` (our
-#: extension, see :mod:`.tracker`): held-out accuracy 97.6 / 86.6 % (moderate / aggressive seconds) with it,
-#: 97.3 / 82.4 % with throttle,accel alone, short of the 85 % aggressive we aim for.
+#: extension, see :mod:`.tracker`): with throttle,accel alone the held-out aggressive accuracy stays short of the
+#: 85 % we aim for (the generated figures: README "The driving-style recogniser").
 DEFAULT_FEATURES = ('throttle', 'accel', 'log_pedal_rate')
 #: Level cuts of the shipped model (``estimator.LEVEL_FITS``): chosen by held-out accuracy, see README
 #: "The driving-style recogniser" (``hev-style-loco`` compares them).
-DEFAULT_LEVEL_FIT = 'normal'
+DEFAULT_LEVEL_FIT = 'quantile'
 
 
 def default_model_path(config_dir=None) -> Path:

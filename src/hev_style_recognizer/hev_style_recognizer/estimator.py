@@ -49,9 +49,10 @@ _LEVELS_ARR = np.array(LEVELS, dtype=np.int64)
 #: 'normal'       -- the paper's Table II: a normal fit N(mu, sigma) of Delta P, cuts at mu + k sigma, k = -2..2;
 #: 'atanh-normal' -- the same normal fit on z = artanh(Delta P) (Delta P lies in [-1, 1]; the transform stretches
 #:                   the ends, where a bimodal Delta P piles up), cuts tanh(mu_z + k sigma_z);
-#: 'quantile'     -- cuts at the quantiles of Delta P with the normal's probabilities Phi(k), k = -2..2: every level
-#:                   gets the share of training samples Table II's normal model promises it (2.3 / 13.6 / 34.1 %
-#:                   each side), whatever the shape of Delta P, so all six levels occur.
+#: 'quantile'     -- Table II's sign boundary mu, and each side cut at the quantiles of the training Delta P (of the
+#:                   1-s window means when fit gets window groups) with the normal's shares (34.1 / 13.6 / 2.3 %
+#:                   of all each side): every level gets the share Table II's normal model promises it, whatever
+#:                   the shape of Delta P, so all six levels occur; the sign decisions (Eq. 26) are the paper's.
 LEVEL_FITS = ('normal', 'atanh-normal', 'quantile')
 #: artanh needs |Delta P| < 1; Delta P = +-1 exactly (all posteriors saturated) is pulled in by this much (artanh
 #: 1 - 1e-9 = 10.7: finite, and far beyond any cut of a fit).
@@ -302,11 +303,13 @@ class StyleRecognizer:
         return p
 
     # ---------------------------------------------------------------- fit
-    def fit(self, X, y):
+    def fit(self, X, y, groups=None):
         """Fit the per-class KDEs, entropy weights (Eq. 20-23) and the Delta P thresholds (Eq. 24, Table II).
 
         X : (N, J) finite floats, columns = ``features``; y : (N,) labels 1 = aggressive, 0 = moderate.
-        Each class needs >= 2 samples.  Returns self.
+        Each class needs >= 2 samples.  groups : optional (N,) integer window ids (e.g. recording and period of
+        each sample): the 'quantile' level fit then cuts the Delta P of the window MEANS (what Eq. 25 classifies)
+        instead of the samples'; the other fits ignore it.  Returns self.
         """
         feats = self._check_features()
         J = len(feats)
@@ -407,7 +410,19 @@ class StyleRecognizer:
         if not self.sigma_ > 0.0:
             raise ValueError('fit: Delta P is constant over the training data (sigma = 0); the classes are '
                              'indistinguishable with these features/bandwidths')
-        self._set_thresholds(level_thresholds(dp, self.level_fit))
+        if self.level_fit == 'quantile' and groups is not None:
+            g = np.asarray(groups)
+            if g.shape != (X.shape[0],) or not np.issubdtype(g.dtype, np.integer):
+                raise ValueError(f'fit: groups must be an integer array of shape ({X.shape[0]},), got '
+                                 f'{g.dtype} {g.shape}')
+            _, inv = np.unique(g, return_inverse=True)
+            n_g = np.bincount(inv).astype(float)
+            # window means by sequential (order-fixed) sums, as the tracker's
+            means = np.column_stack([np.bincount(inv, weights=X[:, j]) / n_g for j in range(J)])
+            dp_levels = self._delta_p_raw(means)
+        else:
+            dp_levels = dp
+        self._set_thresholds(level_thresholds(dp_levels, self.level_fit, center=self.mu_))
         return self
 
     # ---------------------------------------------------------------- derived tables
@@ -688,12 +703,16 @@ def thresholds_table(mu: float, sigma: float) -> np.ndarray:
     return np.stack([cuts[:-1], cuts[1:]], axis=1)
 
 
-def level_thresholds(dp, level_fit='normal') -> np.ndarray:
-    """(lower, upper] of Delta P for LEVELS from the training Delta P values ``dp`` (see ``LEVEL_FITS``).
+def level_thresholds(dp, level_fit='normal', center=None) -> np.ndarray:
+    """(lower, upper] of Delta P for LEVELS from training Delta P values ``dp`` (see ``LEVEL_FITS``).
 
-    'normal' is :func:`thresholds_table` of the normal fit (Table II).  The outermost intervals are nominal (the
-    outer levels take everything beyond them): mu +- 3 sigma for the normal fits, the range of ``dp`` for
-    'quantile'.  Deterministic on every machine (exactly rounded sums, correctly rounded artanh/tanh/erfc, sort).
+    'normal' is :func:`thresholds_table` of the normal fit of ``dp`` (Table II).  'quantile' keeps Table II's
+    sign boundary ``center`` (mu of the samples' normal fit; default the mean of ``dp``), so it recognises the
+    same sign as the paper's fit, and cuts each side at the quantiles of that side's ``dp`` with the normal's
+    shares: on the aggressive side 1 / 2 / 3 take 68.3 / 27.2 / 4.6 % (= 34.1 / 13.6 / 2.3 % over 50 %), the
+    same on the moderate side.  The outermost intervals are nominal (the outer levels take everything beyond
+    them): mu +- 3 sigma for the normal fits, the range of ``dp`` for 'quantile'.  Deterministic on every machine
+    (exactly rounded sums, correctly rounded artanh/tanh/erfc, sort).
     """
     dp = np.asarray(dp, dtype=float).ravel()
     if level_fit == 'normal':
@@ -705,12 +724,16 @@ def level_thresholds(dp, level_fit='normal') -> np.ndarray:
             raise ValueError('fit: artanh(Delta P) is constant over the training data')
         cuts = xm.tanh(mu + np.arange(-3, 4, dtype=float) * sd)
     elif level_fit == 'quantile':
-        probs = [xm.normal_cdf(k) for k in (-2, -1, 0, 1, 2)]
-        inner = np.quantile(np.sort(dp), probs)
-        cuts = np.concatenate([[dp.min()], inner, [dp.max()]])
+        c = xm.mean(dp) if center is None else float(center)
+        lo, hi = np.sort(dp[dp <= c]), np.sort(dp[dp > c])
+        if lo.size < 3 or hi.size < 3:
+            raise ValueError(f'fit: quantile level fit needs >= 3 training values each side of {c:.4g}, got '
+                             f"{lo.size} / {hi.size}; use level_fit 'normal'")
+        p2, p1 = (2.0 * xm.normal_cdf(k) for k in (-2, -1))      # 4.55 %, 31.7 %: the outer shares of a side
+        cuts = np.array([lo[0], *np.quantile(lo, [p2, p1]), c, *np.quantile(hi, [1.0 - p1, 1.0 - p2]), hi[-1]])
     else:
         raise ValueError(f'level_fit: got {level_fit!r}, expected one of {list(LEVEL_FITS)}')
     if not np.all(np.diff(cuts) > 0.0):
         raise ValueError(f'fit: Delta P level cuts ({level_fit}) are not increasing: {cuts.tolist()}; the training '
-                         f'Delta P has too few distinct values')
+                         f"Delta P has too few distinct values (fully separated classes?); use level_fit 'normal'")
     return np.stack([cuts[:-1], cuts[1:]], axis=1)

@@ -1,0 +1,50 @@
+"""The recogniser's numbers in the README are generated, never typed: they equal the results files, which equal the
+commands' output (hev-style-eval --markdown, hev-style-loco --json/--markdown) on the shipped model and drivers."""
+import json
+from pathlib import Path
+
+import pytest
+
+from hev_style_recognizer import load
+from hev_style_recognizer.defaults import DEFAULT_LEVEL_FIT
+from hev_experiments.style_tools import BUS_CYCLES, eval_main, format_loco, format_model_line
+
+ROOT = Path(__file__).resolve().parents[2]
+README = (ROOT / 'README.md').read_text()
+RESULTS = ROOT / 'results'
+EVAL_MD = RESULTS / 'style_eval.md'
+LOCO_MD = RESULTS / 'style_loco.md'
+LOCO_JSON = RESULTS / 'style_loco.json'
+
+
+def test_readme_includes_the_generated_tables_verbatim():
+    for path in (EVAL_MD, LOCO_MD):
+        text = path.read_text()
+        assert text in README, f'README differs from {path.relative_to(ROOT)}; paste the file (generated) into it'
+
+
+def test_loco_table_is_the_loco_results_and_the_default_level_fit_is_the_best():
+    res = json.loads(LOCO_JSON.read_text())
+    assert LOCO_MD.read_text() == format_loco(res)
+    assert res['cycles'] == list(BUS_CYCLES)
+    assert res['best_level_fit'] == DEFAULT_LEVEL_FIT, 'the default level fit must be the best on held-out cycles'
+    fits = res['summary']
+    # the quantile fit keeps Table II's sign boundary: same Eq. 26 accuracy as the normal fit, all six levels
+    assert fits['quantile']['mean'] == fits['normal']['mean']
+    assert fits['quantile']['levels_occurring'] == 6 and fits['normal']['levels_occurring'] < 6
+
+
+def test_model_line_is_the_shipped_model():
+    line = format_model_line(load(ROOT / 'config' / 'style_model.json'))
+    assert line in EVAL_MD.read_text(), 'results/style_eval.md is not of the shipped model; rerun hev-style-eval'
+
+
+@pytest.mark.slow
+def test_docs_numbers_equal_a_fresh_hev_style_eval(tmp_path):
+    """hev-style-eval --markdown (the five held-out drivers on the CCBC) reproduces results/style_eval.md, and all
+    six levels occur on the shipped drivers."""
+    out = tmp_path / 'style_eval.md'
+    assert eval_main(['-q', '--markdown', str(out)]) == 0
+    fresh = out.read_text()
+    assert fresh == EVAL_MD.read_text(), 'rerun: hev-style-eval --markdown results/style_eval.md'
+    assert 'Levels that occur: -3, -2, -1, +1, +2, +3;' in fresh

@@ -392,6 +392,13 @@ def plot_eval(result, path):
     plt.close(fig)
 
 
+def _write(path, text):
+    """Write a results file and say so."""
+    with open(path, 'w', encoding='utf-8') as fh:
+        fh.write(text)
+    print(f'wrote {path}')
+
+
 def format_model_line(model, name='style_model.json') -> str:
     """One markdown line: the model's features, training size, weights (Eq. 20), mu, sigma (Eq. 24), level cuts."""
     feats = list(model.features_)
@@ -453,17 +460,12 @@ def _eval(argv):
     result['model'] = model_path
     print(format_eval(result), end='')
     if a.json:
-        with open(a.json, 'w', encoding='utf-8') as fh:
-            json.dump(result, fh, indent=1, allow_nan=False)
-            fh.write('\n')
-        print(f'wrote {a.json}')
+        _write(a.json, json.dumps(result, indent=1, allow_nan=False) + '\n')
     if a.png:
         plot_eval(result, a.png)
         print(f'wrote {a.png}')
     if a.markdown:
-        with open(a.markdown, 'w', encoding='utf-8') as fh:
-            fh.write(format_eval_markdown(result, model, _ecms_params().lambda_style))
-        print(f'wrote {a.markdown}')
+        _write(a.markdown, format_eval_markdown(result, model, _ecms_params().lambda_style))
     return 0
 
 
@@ -613,14 +615,9 @@ def _loco(argv):
         model_io.save(model, a.write_model)
         print(f'wrote {a.write_model}')
     if a.json:
-        with open(a.json, 'w', encoding='utf-8') as fh:
-            json.dump(res, fh, indent=1, allow_nan=False)
-            fh.write('\n')
-        print(f'wrote {a.json}')
+        _write(a.json, json.dumps(res, indent=1, allow_nan=False) + '\n')
     if a.markdown:
-        with open(a.markdown, 'w', encoding='utf-8') as fh:
-            fh.write(text)
-        print(f'wrote {a.markdown}')
+        _write(a.markdown, text)
     return 0
 
 

@@ -212,3 +212,40 @@ def test_accuracy_on_the_held_out_drivers(tmp_path):
     acc = res['total']['accuracy']
     assert acc['moderate'] >= 0.90 and acc['aggressive'] >= 0.85, acc
     assert all(not math.isnan(v) for v in acc.values())
+
+
+def _tiny_cycle(path, peak_kmh=30.0):
+    import math as m
+    rows = ['time_s,speed_kmh'] + [f'{t},{peak_kmh * m.sin(m.pi * t / 60) ** 2:.2f}' for t in range(61)]
+    path.write_text('\n'.join(rows) + '\n')
+    return path
+
+
+def test_drivers_on_several_cycles_and_seeds(tmp_path):
+    from hev_experiments.style_tools import SEED_STRIDE, gather
+    a, b = _tiny_cycle(tmp_path / 'tiny_a.csv'), _tiny_cycle(tmp_path / 'tiny_b.csv', 40.0)
+    recs = gather([], ['train-moderate-a'], None, [str(a), str(b)], None, seeds=2)
+    assert [r.name for r in recs] == ['train-moderate-a@tiny_a', 'train-moderate-a@tiny_a#1',
+                                      'train-moderate-a@tiny_b', 'train-moderate-a@tiny_b#1']
+    assert [r.meta['seed'] for r in recs] == [3001, 3001 + SEED_STRIDE] * 2
+    assert not np.array_equal(recs[0].throttle, recs[1].throttle)          # another seed, another drive
+    assert recs[0].meta['tracking']['max_lag_m'] > 0 and recs[0].meta['tracking']['speed_rms_kmh'] >= 0
+    again = gather([], ['train-moderate-a'], None, [str(a)], None, seeds=1)
+    assert again[0] is recs[0]                                             # cached in the process
+
+
+def test_loco_table_format():
+    from hev_experiments.style_tools import format_loco
+    fit = lambda m, a: {'accuracy': {'moderate': m, 'aggressive': a}, 'worst_seed': {'moderate': m, 'aggressive': a},
+                        'scored_periods': {'moderate': 10, 'aggressive': 10},
+                        'level_counts': {str(v): 1 for v in range(-3, 4)}}
+    res = {'cycles': ['x', 'y'], 'train_drivers': ['train-*'], 'eval_drivers': ['m'], 'seeds': 2, 'features': ['t'],
+           'folds': [{'cycle': 'x', 'fits': {'normal': fit(0.9, 0.8)}}, {'cycle': 'y', 'fits': {'normal': fit(1.0, 0.7)}}],
+           'summary': {'normal': {'mean': {'moderate': 0.95, 'aggressive': 0.75},
+                                  'worst_cycle': {'moderate': (0.9, 'x'), 'aggressive': (0.7, 'y')},
+                                  'level_counts': {str(v): 1 for v in range(-3, 4)}}},
+           'best_level_fit': 'normal', 'tracking': {'m': {'x': {'speed_rms_kmh': 4.5, 'max_lag_m': 80.0}}},
+           'tracking_cycles': ['x', 'y']}
+    text = format_loco(res)
+    assert '| x | 90.0 / 80.0 (80.0) |' in text and '| **mean** | **95.0 / 75.0** |' in text
+    assert '| worst cycle | 90.0 (x) / 70.0 (y) |' in text and '| m | 4.5 / 80 | – |' in text

@@ -696,6 +696,8 @@ UNIT_CASES = [
     U('drivers-python-tag', _load_drivers, lambda t: drivers(t, text=tagged(t, 'styles: ')),
       '<yaml>', '!!python/object/apply:os.system'),
     U('model-thresholds-inconsistent', _load_model, lambda t: model(t, lambda d: d['thresholds'][0].__setitem__(0, 9.0)),
+      '', "key 'thresholds'", 'expected six increasing, contiguous'),
+    U('model-thresholds-not-table-ii', _load_model, lambda t: model(t, lambda d: d['params'].__setitem__('level_fit', 'normal')),
       '', "key 'thresholds'", 'inconsistent with mu + k*sigma'),
     U('model-infinity', _load_model, lambda t: model(t, lambda d: json.dumps(d).replace(repr(d['sigma']), 'Infinity', 1)),
       '', 'non-finite number Infinity'),

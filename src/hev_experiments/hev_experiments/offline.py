@@ -39,9 +39,11 @@ class RunSpec:
         s0 = f'-s{self.s0:g}' if self.s0 > 0 else ''
         return f'{self.driver}_{self.strategy}{lam}{s0}'
 
-    def ecms_params(self):
+    def ecms_params(self, base=None):
+        """The controller's parameters for this run: ``base`` (default: config/ecms_controller.yaml) with this
+        spec's strategy, lambda, s0, dt and overrides."""
         from hev_ecms_controller.config import load_params
-        base = load_params()
+        base = base if base is not None else load_params()
         kw = dict(strategy=self.strategy, lambda_style=float(self.lambda_style), s0=float(self.s0), dt=self.dt,
                   **self.ecms_overrides)
         p = dataclasses.replace(base, **kw)
@@ -66,15 +68,19 @@ class OfflineResult:
     s0: float
 
 
-def _load_driver(spec: RunSpec):
+def _load_driver(spec: RunSpec, driver=None):
     from hev_plant_sim.drivers import load_driver
-    drv = load_driver(spec.driver)
+    drv = driver if driver is not None else load_driver(spec.driver)
     if spec.seed >= 0:
         drv.seed = int(spec.seed)
     return drv
 
 
-def run_offline(spec: RunSpec, vehicle=None, model=None, cycle=None, progress=None) -> OfflineResult:
+def run_offline(spec: RunSpec, vehicle=None, model=None, cycle=None, progress=None, driver=None,
+                ecms_base=None) -> OfflineResult:
+    """One run.  vehicle / model / cycle / driver (a fresh Driver object, which the run advances) / ecms_base
+    (EcmsParams) default to the files of the configuration tree (hev_powertrain.paths); a batch passes the ones it
+    loaded from its configuration snapshot."""
     from hev_ecms_controller.ecms import EcmsController
     from hev_plant_sim.cycle import load_cycle
     from hev_plant_sim.loop import PlantLoop
@@ -89,9 +95,9 @@ def run_offline(spec: RunSpec, vehicle=None, model=None, cycle=None, progress=No
     vehicle = vehicle if vehicle is not None else load_vehicle(spec.vehicle_config or None)
     cycle = cycle if cycle is not None else load_cycle(spec.cycle)
     model = model if model is not None else model_io.load(spec.model_file or default_model_path())
-    loop = PlantLoop(vehicle, cycle, _load_driver(spec), dt=spec.dt, soc0=spec.soc0, t_end=spec.t_end)
+    loop = PlantLoop(vehicle, cycle, _load_driver(spec, driver), dt=spec.dt, soc0=spec.soc0, t_end=spec.t_end)
     tracker = StyleTracker(model, period_s=spec.period_s)
-    ctrl = EcmsController(vehicle, spec.ecms_params())
+    ctrl = EcmsController(vehicle, spec.ecms_params(ecms_base))
     period_ns = tracker.T_ns
     pending: dict[int, object] = {}
     estimates, observations, controls = [], [], []

@@ -1,6 +1,6 @@
 # Default batch sweep of hev-sweep (hev_experiments.sweep): drivers x strategies x lambda on the offline path,
 # plus the two benchmarks (DP optimum, hindsight-best constant EF). Command-line options override these.
-# Every number says where it comes from (PLAN.md).
+# Every number says where it comes from.
 sweep:
   cycle: ccbc
   # the paper's five evaluation drivers (Sec. V, Tables III-V), config/drivers.yaml

@@ -7,7 +7,7 @@ from setuptools import find_packages, setup
 package_name = 'hev_experiments'
 # The project keeps one config/ tree at the repository root (one source of truth); each package installs
 # the part of it that it owns into share/<package>/config so that an installed package finds its defaults.
-CONFIG_ITEMS = ['evaluation.yaml', 'sweep.yaml']
+CONFIG_ITEMS = ['evaluation.yaml', 'sweep.yaml', 'study.yaml']
 
 
 def _config_data_files():
@@ -39,12 +39,13 @@ setup(
     zip_safe=True,
     maintainer='HEV AECMS maintainers',
     maintainer_email='maintainers@hev-aecms.invalid',
-    description='Experiment runner of the HEV graph: hev-run, hev-sweep, metrics (Eq. 32-33), DP optimum, report and figures.',
+    description='Experiment runner of the HEV graph: hev-run, hev-sweep, hev-study, metrics (Eq. 32-33), DP optimum, report and figures.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'hev-run = hev_experiments.run:main',
             'hev-sweep = hev_experiments.sweep:main',
+            'hev-study = hev_experiments.study:main',
             'hev-eval = hev_experiments.evaluate:main',
         ],
     },

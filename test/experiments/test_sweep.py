@@ -1,6 +1,7 @@
 """hev-sweep (hev_experiments.sweep): a tiny end-to-end sweep writes every output, the DP at equal final SoC is a
 lower bound of the constant-EF ECMS, the claim checks give the right verdicts on hand-made results, the
-hindsight bracket/bisection, and jobs=1 / jobs=2 give identical numbers."""
+hindsight bracket/search, jobs=1 (in-process) / jobs=2 (a LocalCluster) give identical numbers, and the runs
+read the configuration snapshot they are given (no environment variable)."""
 import csv
 import json
 import math
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 
 from hev_experiments import sweep as S
+from hev_experiments.resources import config_root, load_resources
 
 _ENV0 = os.environ.get('HEV_CONFIG_DIR')
 TINY = ['--t-end', '60', '--drivers', 'moderate-1,aggressive-1', '--strategies', 'ecms_fixed,ecms,aecms_style',
@@ -39,7 +41,7 @@ def test_tiny_sweep_writes_tables_report_figures(tiny1):
                  'moderate-1/ef_soc_fuel.png', 'moderate-1/mode_shares.png', 'config/drivers.yaml',
                  'config/vehicles/city_bus_18t.yaml', 'config/style_model.json'):
         assert (tiny1 / name).is_file() and (tiny1 / name).stat().st_size > 0, name
-    assert os.environ.get('HEV_CONFIG_DIR') == _ENV0           # the snapshot's HEV_CONFIG_DIR was undone
+    assert os.environ.get('HEV_CONFIG_DIR') == _ENV0           # the sweep sets no environment variable
     doc = json.loads((tiny1 / 'metrics.json').read_text())
     assert sorted(doc['runs']) == sorted(f'{d}/{v}' for d in ('moderate-1', 'aggressive-1')
                                          for v in ('ecms_s2.5', 'ecms_s0', 'aecms_style_l0.15'))
@@ -73,9 +75,9 @@ def test_dp_results_and_equal_soc_bound(tiny1):
         assert dp['grid']['steps'] == 3000 and dp['grid']['dt_s'] == 0.02 and dp['n_solves'] >= 1
         assert dp['xi_opt']['infeasible_steps'] == 0
         # Eq. 33's charge value as an EF: 1 / (eta_e eta_m) (config/evaluation.yaml), times the two LHVs' ratio
-        res = S._resources('', 'ccbc')
-        c = res['constants']
-        lhv_ratio = res['vehicle'].engine.fuel_lhv_j_per_g / (c.diesel_lhv_j_per_kg / 1000.0)
+        res = load_resources(tiny1 / 'config')
+        c = res.constants['']
+        lhv_ratio = res.vehicle().engine.fuel_lhv_j_per_g / (c.diesel_lhv_j_per_kg / 1000.0)
         assert dp['xi_opt']['lambda_as_ef'] == pytest.approx(lhv_ratio / (c.eta_engine * c.eta_motor), rel=1e-12)
         for name, t in doc['dp_equal_soc'][d]['targets'].items():
             if name == '__soc0__':
@@ -107,15 +109,15 @@ def test_frontier_value_equals_a_dp_held_to_that_final_soc():
     """Hermite on the frontier of linear-terminal solves = solve_dp(soc_final=s) (its shooting), on 60 s."""
     from hev_experiments.dp import DPOptions, build_controls, demand_from_trace, solve_dp
     from hev_experiments.offline import RunSpec, run_offline
-    res = S._resources('', 'ccbc')
-    veh = res['vehicle']
-    tr = run_offline(RunSpec(driver='moderate-2', strategy='ecms', t_end=60.0), vehicle=veh, model=res['model'],
-                     cycle=res['cycle']).trace
+    res = load_resources(config_root())
+    veh = res.vehicle()
+    tr = run_offline(RunSpec(driver='moderate-2', strategy='ecms', t_end=60.0), vehicle=veh, model=res.model,
+                     cycle=res.cycles['ccbc']).trace
     dem = demand_from_trace(veh, tr, 'delivered')
     conv = S.ef_per_co_state(veh, 0.6)
     opts = DPOptions()
     ctrl = build_controls(veh, dem, opts)
-    front = [S._solve_point(ctrl, veh.battery, 0.6, opts, ef * conv)[0] for ef in (2.5, 2.7)]
+    front = [S.solve_point(ctrl, veh.battery, 0.6, opts, ef * conv)[0] for ef in (2.5, 2.7)]
     assert front[0][0] < front[1][0] and front[0][1] < front[1][1]      # more co-state: more charge, more fuel
     s = 0.5 * (front[0][0] + front[1][0])
     v = S.frontier_value(front, s)
@@ -136,6 +138,22 @@ def test_jobs_do_not_change_the_numbers(tiny1, tmp_path):
     assert a == b
     for name in ('table_iii.csv', 'table_iv.csv', 'table_v.csv', 'gap_to_dp.csv'):
         assert (tiny1 / name).read_text() == (out2 / name).read_text(), name
+
+
+def test_runs_read_the_configuration_they_are_given(tmp_path, monkeypatch):
+    """Two configuration trees in one process, no environment variable: each run reads the tree it is handed."""
+    from hev_experiments.resources import snapshot_config
+    from hev_experiments.sweep.runs import task_run
+    monkeypatch.delenv('HEV_CONFIG_DIR', raising=False)
+    cfg = snapshot_config(tmp_path / 'config')
+    p = cfg / 'evaluation.yaml'
+    p.write_text(p.read_text().replace('eta_engine: 0.40', 'eta_engine: 0.30'))
+    spec = dict(driver='moderate-1', strategy='ecms', t_end=40.0)
+    a = task_run(spec, (), load_resources(config_root()))['metrics']
+    b = task_run(spec, (), load_resources(cfg))['metrics']
+    assert a['fuel_g'] == b['fuel_g'] and a['soc_final'] == b['soc_final']         # the same run ...
+    assert a['xi_l_per_100km'] != b['xi_l_per_100km']                              # ... Eq. 33 of each tree
+    assert 'HEV_CONFIG_DIR' not in os.environ
 
 
 def test_cli_rejects_bad_input(tmp_path, capsys):
@@ -249,48 +267,74 @@ def test_ecms_guess_and_frontier_interpolation():
     s, k = S.ecms_guess([(2.5, 0.59), (2.6, 0.7)], 0.6)           # slope clamped to 0.5 / unit EF
     assert k == 0.5 and s == pytest.approx(2.52)
     front = [(0.59, 100.0, 9000.0), (0.61, 300.0, 11000.0)]      # (SoC_f, fuel, lambda)
-    aim = lambda f, s: S._aim_lambda(f, s, 0.2, 3900.0, 1000.0, 1e6)     # noqa: E731
+    aim = lambda f, s: S.aim_lambda(f, s, 0.2, 3900.0, 1000.0, 1e6)     # noqa: E731
     assert aim(front, 0.60) == pytest.approx(10000.0)
     assert aim(front, 0.62) == pytest.approx(11000.0 + 0.01 / 0.2 * 3900.0)   # outside: the ECMS sensitivity
     assert aim(front, 0.58) == pytest.approx(9000.0 - 0.01 / 0.2 * 3900.0)
-    assert S._aim_lambda(front, 0.1, 0.2, 3900.0, 1000.0, 1e6) == 1000.0       # clamped
+    assert S.aim_lambda(front, 0.1, 0.2, 3900.0, 1000.0, 1e6) == 1000.0       # clamped
     # two co-states ending at the same (constrained) SoC: the bracket uses the larger one
     sat = [(0.39, 800.0, 1200.0), (0.39, 800.0, 4300.0), (0.55, 2200.0, 10800.0)]
     assert aim(sat, 0.47) == pytest.approx(4300.0 * (10800.0 / 4300.0) ** 0.5)    # > 2x apart: log-linear
     sat[-1] = (0.55, 2200.0, 8000.0)
     assert aim(sat, 0.47) == pytest.approx(4300.0 + 3700.0 * 0.5)                 # alike: linear
-    assert S._covered(front, 0.60, 0.03) and not S._covered(front, 0.60, 0.01) and not S._covered(front, 0.62, 0.1)
+    assert S.covered(front, 0.60, 0.03) and not S.covered(front, 0.60, 0.01) and not S.covered(front, 0.62, 0.1)
     v = S.frontier_value(front, 0.60)
     # F convex between the points: Hermite inside [max tangent, chord] = [max(190, 190), 200]
     assert v['lower_g'] == pytest.approx(190.0) and v['upper_g'] == pytest.approx(200.0)
     assert v['fuel_dp_g'] == pytest.approx(0.5 * 400 + 0.125 * 0.02 * (9000 - 11000))      # = 195
 
 
-def test_hindsight_brackets_from_known_runs_then_bisects(monkeypatch):
+def _fake_runs(monkeypatch, soc_of_s):
+    from hev_experiments.sweep import hindsight as H
     calls = []
 
     def fake(spec, res):
         calls.append(spec.s0)
-        return None, {'soc_final': 0.6 + 0.2 * (spec.s0 - 2.41), 'xi_l_per_100km': 40.0 + spec.s0}
+        return None, {'soc_final': soc_of_s(spec.s0), 'xi_l_per_100km': 40.0 + spec.s0}
 
-    monkeypatch.setattr(S, '_one_run', fake)
-    monkeypatch.setattr(S, '_resources', lambda *a: {})
+    monkeypatch.setattr(H, 'one_run', fake)
+    return calls
+
+
+def test_hindsight_brackets_from_known_runs_then_finds_the_root(monkeypatch):
+    calls = _fake_runs(monkeypatch, lambda s: 0.6 + 0.2 * (s - 2.41))
     known = [(2.5, {'soc_final': 0.618, 'xi_l_per_100km': 42.5}), (2.565, {'soc_final': 0.631, 'xi_l_per_100km': 42.6})]
-    r = S.task_hindsight('moderate-1', {'cycle': 'ccbc', 't_end': -1.0}, known, 2.0, 3.2, 0.6, 2e-3, 7)
+    base = {'cycle': 'ccbc', 't_end': -1.0}
+    r = S.task_hindsight('moderate-1', base, known, 2.0, 3.2, 0.6, 2e-3, 7, None, None)
     assert r['status'] == 'ok' and r['converged']
     assert abs(r['soc_final'] - 0.6) <= 2e-3 and r['s'] == pytest.approx(2.41, abs=0.01)
-    assert r['fresh_runs'] == len(calls) <= 7 and 2.5 not in calls and 2.565 not in calls
-    # a budget of 2 runs cannot finish: the closest run is reported, flagged
-    calls.clear()
-    r = S.task_hindsight('moderate-1', {'cycle': 'ccbc', 't_end': -1.0}, known, 2.0, 3.2, 0.6, 1e-6, 2)
+    # one run to bracket (extrapolated from the known runs), one Brent step inside: the response is linear
+    assert r['fresh_runs'] == len(calls) == 2 and 2.5 not in calls and 2.565 not in calls
+    assert [x[0] for x in r['log']] == sorted(calls + [2.5, 2.565])
+    # a budget of 2 runs cannot reach 1e-6 on a curved response: the closest run is reported, flagged
+    calls = _fake_runs(monkeypatch, lambda s: 0.6 + 0.05 * math.tanh(4.0 * (s - 2.41)))
+    r = S.task_hindsight('moderate-1', base, known, 2.0, 3.2, 0.6, 1e-6, 2, None, None)
     assert r['status'] == 'budget' and not r['converged'] and len(calls) == 2
     # a target no EF in [s_lo, s_hi] reaches
-    r = S.task_hindsight('moderate-1', {'cycle': 'ccbc', 't_end': -1.0}, known, 2.0, 3.2, 0.95, 2e-3, 7)
+    r = S.task_hindsight('moderate-1', base, known, 2.0, 3.2, 0.95, 2e-3, 7, None, None)
     assert r['status'] == 'failed' and 'outside' in r['message']
     # a target beyond the DP's highest reachable final SoC: no run at all, the closest known run is reported
-    calls.clear()
-    r = S.task_hindsight('moderate-1', {'cycle': 'ccbc', 't_end': -1.0}, known, 2.0, 3.2, 0.65, 2e-3, 7, soc_max=0.64)
+    calls = _fake_runs(monkeypatch, lambda s: 0.6 + 0.2 * (s - 2.41))
+    r = S.task_hindsight('moderate-1', base, known, 2.0, 3.2, 0.65, 2e-3, 7, 0.64, None)
     assert r['status'] == 'unreachable' and calls == [] and r['s'] == 2.565 and r['fresh_runs'] == 0
+    # a known run within tol: no run
+    r = S.task_hindsight('moderate-1', base, known + [(2.42, {'soc_final': 0.6015, 'xi_l_per_100km': 42.4})],
+                         2.0, 3.2, 0.6, 2e-3, 7, None, None)
+    assert r['status'] == 'ok' and r['s'] == 2.42 and calls == []
+
+
+def test_hindsight_root_finder_needs_fewer_runs_than_bisection(monkeypatch):
+    """On a smooth, slightly curved response (the CCBC's final SoC vs EF) Brent needs fewer runs than the
+    bisection of dp.hindsight_ef on the same bracket."""
+    from hev_experiments.dp import hindsight_ef
+    curve = lambda s: 0.58 + 0.21 * (s - 2.3) - 0.04 * (s - 2.3) ** 2      # noqa: E731
+    calls = _fake_runs(monkeypatch, curve)
+    known = [(2.0, {'soc_final': curve(2.0), 'xi_l_per_100km': 1.0}), (3.0, {'soc_final': curve(3.0),
+                                                                             'xi_l_per_100km': 1.0})]
+    r = S.task_hindsight('moderate-1', {'cycle': 'ccbc'}, known, 2.0, 3.2, 0.6, 1e-4, 20, None, None)
+    assert r['status'] == 'ok' and abs(r['soc_final'] - 0.6) <= 1e-4
+    bis = hindsight_ef(lambda s: (curve(s), None), 2.0, 3.0, soc_target=0.6, tol=1e-4)
+    assert bis.converged and len(calls) < len(bis.log) - 2            # the bisection's log has both ends too
 
 
 def test_strip_timing_and_tables():

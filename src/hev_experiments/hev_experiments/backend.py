@@ -87,7 +87,8 @@ def backend_from_args(args) -> BackendSpec:
 
 # Scheduler settings of the clusters we start.  worker-saturation 1.0: a worker is sent no more tasks than it has
 # threads, so a long task that becomes ready (a DP) is not queued behind short ones already committed to a busy
-# worker.  The dashboard is off (no port to open on a shared machine).
+# worker.  The scheduler's HTTP server (always started) listens on a free port of 127.0.0.1, not on 8787 (which
+# another user's cluster may hold) nor on every interface.
 _LOCAL_CONFIG = {'distributed.scheduler.worker-saturation': 1.0}
 
 
@@ -111,7 +112,7 @@ def open_client(spec: BackendSpec, connect_timeout_s: float = 30.0):
     with dask.config.set(_LOCAL_CONFIG):
         in_process = spec.n_workers == 1
         cluster = LocalCluster(n_workers=spec.n_workers, threads_per_worker=1, processes=not in_process,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address='127.0.0.1:0', silence_logs=logging.ERROR)
         client = Client(cluster, set_as_default=False)
         try:
             yield client
@@ -206,6 +207,7 @@ def run_plan(client, tasks: list[Task], shared: dict | None = None, progress=Non
     from distributed import as_completed
     futures = submit_plan(client, tasks, shared)
     by_future = {futures[t.key]: t for t in tasks}
+    needed = {d for t in tasks for d in t.deps}       # results other tasks read stay on the workers until the end
     done = {}
     try:
         for fut in as_completed(list(by_future), loop=client.loop):
@@ -216,6 +218,8 @@ def run_plan(client, tasks: list[Task], shared: dict | None = None, progress=Non
                 res = on_error(t.key, exc) if on_error is not None else None
                 if res is None:
                     raise TaskFailed(t.key, exc) from None
+            if t.key not in needed:
+                fut.release()
             done[t.key] = res
             if on_result is not None:
                 on_result(t.key, res)

@@ -1,6 +1,7 @@
 """``hev-eval``: the metrics (Eq. 32-33, Tables III-V) of recorded runs, from their bags.
 
     hev-eval runs/<run>/bags/<label> [more bags...] [--partial] [--json metrics.json]
+    hev-eval FOLDER [FOLDER...] -o DIR [--jobs N | --scheduler ADDR]    (batch: evaluate_batch.py)
 
 A bag recorded by hev-run / hev_bag_record gives the same numbers as hev-run computed for it. A truncated bag (a
 recorder that was killed) or one whose last steps are incomplete is an error unless ``--partial``: then the metrics
@@ -25,6 +26,9 @@ def _parser():
 
 
 def main(argv=None) -> int:
+    from . import evaluate_batch
+    if evaluate_batch.wants_batch(sys.argv[1:] if argv is None else argv):
+        return evaluate_batch.main(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
     if not (0.0 < args.period <= 60.0):
         print(f'hev-eval: --period: got {args.period}, expected a period in (0, 60] s', file=sys.stderr)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 import os
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 DEFAULT_VEHICLE_KEY = ''          # the shipped vehicle (hev_powertrain.config.DEFAULT_VEHICLE)
@@ -27,6 +27,7 @@ class Resources:
     drivers: dict                    # name -> Driver, never run (run_driver hands out copies)
     model: object                    # the style recogniser (config/style_model.json)
     ecms_base: object                # EcmsParams of config/ecms_controller.yaml
+    errors: dict = field(default_factory=dict)   # ('vehicle' | 'cycle', key) -> why it could not be loaded
 
     def vehicle(self, key=DEFAULT_VEHICLE_KEY):
         return self.vehicles[key]
@@ -65,9 +66,28 @@ def _load_cycle(config_dir: Path, name_or_path):
     return load_cycle(s)
 
 
-def load_resources(config_dir, vehicles=(DEFAULT_VEHICLE_KEY,), cycles=('ccbc',)) -> Resources:
-    """Everything the runs read, from ``config_dir`` (vehicle keys: '' = ``vehicles/<shipped>.yaml`` of that tree,
-    else a YAML path).  Each file is validated by its loader: a mistake is one ConfigError here, before any task."""
+def _as_map(items) -> dict:
+    return dict(items) if isinstance(items, dict) else {k: k for k in items}
+
+
+def _load_each(kind, items, load, strict, errors):
+    """{key: loaded} of {key: source}; a failure raises (strict) or is recorded in ``errors``."""
+    out = {}
+    for key, src in items.items():
+        try:
+            out[key] = load(src)
+        except (ValueError, OSError) as exc:            # ConfigError and its family, unreadable files
+            if strict:
+                raise
+            errors[(kind, key)] = ' '.join(str(exc).split())
+    return out
+
+
+def load_resources(config_dir, vehicles=(DEFAULT_VEHICLE_KEY,), cycles=('ccbc',), strict=True) -> Resources:
+    """Everything the runs read, from ``config_dir``.  ``vehicles``: keys, or {key: YAML path} ('' / None = the
+    shipped vehicle of that tree); ``cycles``: shipped names or CSV paths, or {key: name or path}.  Each file is
+    validated by its loader: a mistake is one ConfigError here, before any task -- or, with ``strict=False``, for
+    vehicles and cycles, an entry of ``Resources.errors`` (the runs that need it fail, the others go on)."""
     from hev_ecms_controller.config import load_params
     from hev_plant_sim.drivers import DRIVERS_FILE, load_drivers_config
     from hev_powertrain.config import DEFAULT_VEHICLE, load_vehicle
@@ -76,12 +96,12 @@ def load_resources(config_dir, vehicles=(DEFAULT_VEHICLE_KEY,), cycles=('ccbc',)
 
     from .metrics import EvaluationConstants
     config_dir = Path(config_dir)
-    vs, cs = {}, {}
-    for key in vehicles:
-        vs[key] = load_vehicle(Path(key) if key else config_dir / DEFAULT_VEHICLE)
-        cs[key] = EvaluationConstants.load(config_dir / 'evaluation.yaml', vehicle=vs[key])
+    errors = {}
+    vs = _load_each('vehicle', _as_map(vehicles), lambda p: load_vehicle(Path(p) if p else config_dir / DEFAULT_VEHICLE),
+                    strict, errors)
+    cs = {k: EvaluationConstants.load(config_dir / 'evaluation.yaml', vehicle=v) for k, v in vs.items()}
     return Resources(config_dir=str(config_dir), vehicles=vs, constants=cs,
-                     cycles={c: _load_cycle(config_dir, c) for c in cycles},
+                     cycles=_load_each('cycle', _as_map(cycles), lambda c: _load_cycle(config_dir, c), strict, errors),
                      drivers=load_drivers_config(config_dir / DRIVERS_FILE),
                      model=model_io.load(config_dir / MODEL_FILE),
-                     ecms_base=load_params(config_dir / 'ecms_controller.yaml'))
+                     ecms_base=load_params(config_dir / 'ecms_controller.yaml'), errors=errors)

@@ -46,6 +46,7 @@ from .claims import (FAIL, NA, NOT, PARTLY, PASS, REPRODUCED, SOC_REF, check_cal
 from .cli import main, run_sweep, strip_timing
 from .config import EQUAL_SOC_MODES, SweepConfig, SweepConfigError, config_from_args, load_sweep_config, validate_config
 from .dp_tasks import aim_lambda, covered, ef_per_co_state, frontier_value, lambda_eq33, solve_point
+from .hindsight import task_hindsight
 from .plan import ecms_guess, equal_soc_targets, plan_tasks
 from .results import assemble_dp, best_lambda, gap_rows
 from .tables import Column, md_table, write_csv

@@ -73,7 +73,7 @@ def test_two_workers_give_the_in_process_table_byte_for_byte(in_process, tmp_pat
     recs = read_records(out)
     assert len(recs) == 40 and all(r['status'] == 'ok' for r in recs.values())
     r = min(recs.values(), key=lambda r: r['index'])
-    assert r['xi_l_per_100km'] > 0 and r['distance_m'] > 0 and json.loads(r['clip_counts']) is not None
+    assert r['xi_l_per_100km'] > 0 and r['distance_km'] > 0 and json.loads(r['clip_counts']) is not None
     # the table's spec columns are the expansion's, the metrics those of an offline run of that spec
     import pyarrow.parquet as pq
     t = pq.read_table(out / 'study.parquet')

@@ -112,13 +112,25 @@ def open_client(spec: BackendSpec, connect_timeout_s: float = 30.0):
     with dask.config.set(_LOCAL_CONFIG):
         in_process = spec.n_workers == 1
         cluster = LocalCluster(n_workers=spec.n_workers, threads_per_worker=1, processes=not in_process,
-                               dashboard_address='127.0.0.1:0', silence_logs=logging.ERROR)
+                               dashboard_address='127.0.0.1:0', silence_logs=logging.ERROR,
+                               **({} if in_process else {'preload': [__name__]}))
         client = Client(cluster, set_as_default=False)
         try:
             yield client
         finally:
             client.close()
             cluster.close()
+
+
+def dask_setup(worker):
+    """Preloaded in the worker processes of the clusters we start: Ctrl-C (SIGINT to the terminal's process group)
+    is this process's to handle -- it closes the cluster -- so the workers ignore it instead of each printing a
+    KeyboardInterrupt traceback."""
+    import signal
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:              # pragma: no cover - not the main thread of the worker process
+        pass
 
 
 # ================================================================================================== plans

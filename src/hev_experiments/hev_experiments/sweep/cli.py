@@ -8,7 +8,7 @@ from pathlib import Path
 
 from hev_powertrain.errors import ConfigError
 
-from ..backend import BackendSpec, Progress, TaskFailed, add_backend_arguments, backend_from_args, open_client
+from ..backend import BackendSpec, TaskFailed, add_backend_arguments, backend_from_args
 from .config import EQUAL_SOC_MODES, SweepConfigError, config_from_args
 from .variants import STRATEGY_TOKENS, build_variants
 

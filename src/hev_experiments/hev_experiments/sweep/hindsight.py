@@ -1,5 +1,12 @@
 """Worker side, the hindsight-best constant EF of one driver: the constant EF s* whose ECMS run ends at the target
-final SoC (within tol), found with the constant-EF runs of the sweep as free bracketing points."""
+final SoC (within tol), found with the constant-EF runs of the sweep as free bracketing points.
+
+The final SoC rises with s, nearly linearly over the bracket (~0.2 per unit EF on the CCBC), so the root finder
+is Brent's method (``scipy.optimize.brentq``: inverse quadratic / secant steps safeguarded by bisection), which
+needs one or two runs inside the bracket where bisection needed three to five; each evaluation is a whole
+offline run.  brentq stops on the width of the bracket in s; we also stop as soon as a run ends within tol of the
+target (what we need), and when a run ends within tol of it already among the known runs.
+"""
 from __future__ import annotations
 
 import math
@@ -88,19 +95,47 @@ def bracket(search: EfSearch, target, s_lo, s_hi):
     raise _Budget()
 
 
+class _Found(Exception):
+    def __init__(self, s):
+        self.s = s
+
+
+S_TOL = 1e-6          # a bracket narrower than this in s: the final SoC jumps across the target (no EF ends there)
+
+
+def _root(search: EfSearch, a, b, target, tol):
+    """(s, converged): Brent's method on final SoC(s) - target over [a, b]; stops at the first run within tol."""
+    from scipy.optimize import brentq
+
+    def f(s):
+        soc, _ = search.run(s)
+        if abs(soc - target) <= tol:
+            raise _Found(float(s))
+        return soc - target
+    try:
+        s, info = brentq(f, a, b, xtol=S_TOL, maxiter=100, full_output=True, disp=False)
+    except _Found as hit:
+        return hit.s, True
+    return float(s), False
+
+
 def _search(search, s_lo, s_hi, target, tol, max_runs) -> dict:
-    """Bracket, then ``dp.hindsight_ef`` bisection; the result fields of task_hindsight."""
-    from ..dp import hindsight_ef
+    """Bracket, then Brent's method; the result fields of task_hindsight."""
     try:
         if not search.cache:
             search.run(0.5 * (s_lo + s_hi))
-        a, b = bracket(search, target, s_lo, s_hi)
-        hs = hindsight_ef(search.run, a, b, soc_target=target, tol=tol,
-                          max_iter=max(1, max_runs - len(search.fresh)))
-        out = dict(status='ok' if hs.converged else 'budget', s=hs.s, soc_final=hs.final_soc,
-                   converged=bool(hs.converged), metrics=hs.result)
-        if not hs.converged:
-            out['message'] = f'bisection stopped after {len(search.fresh)} runs; the closest run is reported'
+        near = [s for s, m in search.cache.items() if abs(m['soc_final'] - target) <= tol]
+        if near:                                   # a known run already ends within tol
+            s, ok = min(near, key=lambda s: (abs(search.cache[s]['soc_final'] - target), s)), True
+        else:
+            s, ok = _root(search, *bracket(search, target, s_lo, s_hi), target, tol)
+        if not ok:                                 # the bracket closed on a jump: the closer end
+            s = search.closest(target)[0]
+        out = dict(status='ok' if ok else 'budget', s=s, soc_final=search.cache[s]['soc_final'], converged=ok,
+                   metrics=search.cache[s])
+        if not ok:
+            out['message'] = (f'the final SoC jumps across {target} within |ds| < {S_TOL:g} after '
+                              f'{len(search.fresh)} runs; the closest run is reported')
         return out
     except _Budget:
         status, message = 'budget', f'{max_runs} runs spent; the closest run is reported'

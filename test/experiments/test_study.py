@@ -3,6 +3,7 @@ gives a byte-identical Parquet table to the in-process one; a worker killed mid-
 the study; Ctrl-C then the same command again skips the finished runs; a run on a bad input file is recorded as
 failed with its error while the rest goes on; an existing cluster (dask scheduler + dask worker) runs it too."""
 import json
+import math
 import os
 import signal
 import subprocess
@@ -17,6 +18,11 @@ from hev_experiments.study import StudySpecError, expand, parse_spec, read_recor
 from hev_experiments.study.cli import main
 
 BIN = Path(sys.executable).parent
+
+
+def _same(a, b):
+    """Equal, NaN included (a metric that is undefined on the slice, e.g. the accuracy of a style never driven)."""
+    return a == b or (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b))
 # 5 drivers x 2 seeds x 4 variants = 40 runs of the CCBC's first 45 s (standstill until ~30 s, then a launch)
 SPEC40 = """study:
   drivers: [moderate-1, moderate-2, moderate-3, aggressive-1, aggressive-2]
@@ -100,7 +106,7 @@ def test_table_holds_the_offline_metrics_of_each_run(in_process):
     for r in (recs[0], recs[-1]):
         m = _one_run_metrics(r)
         for k, v in m.items():
-            assert r[k] == (json.dumps(v, sort_keys=True) if isinstance(v, dict) else v), k
+            assert _same(r[k], json.dumps(v, sort_keys=True) if isinstance(v, (dict, list)) else v), k
     assert recs[-1]['driver'] == 'aggressive-2' and recs[-1]['seed'] == 7
 
 

@@ -85,11 +85,20 @@ def backend_from_args(args) -> BackendSpec:
     return BackendSpec(jobs=jobs, scheduler=sched)
 
 
-# Scheduler settings of the clusters we start.  worker-saturation 1.0: a worker is sent no more tasks than it has
-# threads, so a long task that becomes ready (a DP) is not queued behind short ones already committed to a busy
-# worker.  The scheduler's HTTP server (always started) listens on a free port of 127.0.0.1, not on 8787 (which
-# another user's cluster may hold) nor on every interface.
-_LOCAL_CONFIG = {'distributed.scheduler.worker-saturation': 1.0}
+# Settings of the clusters we start.  worker-saturation 1.0: a worker is sent no more tasks than it has threads, so
+# a long task that becomes ready (a DP) is not queued behind short ones already committed to a busy worker.  The
+# periodic chores of the scheduler, nannies and client (all in this process) run less often than Dask's defaults
+# (tuned for interactive dashboards): our tasks last seconds, and on a 2-core machine these chores took ~3 % of a
+# core from the workers (measured: this process's CPU while idle fell from 0.91 to 0.18 s per 30 s).  The
+# scheduler's HTTP server (always started) listens on a free port of 127.0.0.1, not on 8787 (which another user's
+# cluster may hold) nor on every interface.
+_LOCAL_CONFIG = {
+    'distributed.scheduler.worker-saturation': 1.0,
+    'distributed.admin.tick.interval': '1s',                    # event-loop blocked-detection (default 20 ms)
+    'distributed.admin.system-monitor.interval': '5s',          # dashboard metrics (default 500 ms)
+    'distributed.worker.memory.monitor-interval': '1s',         # nanny memory check (default 100 ms)
+    'distributed.scheduler.work-stealing-interval': '1s',       # rebalancing (default 100 ms)
+}
 
 
 @contextlib.contextmanager

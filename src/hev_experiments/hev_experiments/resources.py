@@ -49,6 +49,17 @@ def config_root() -> Path:
     return Path(config_path('evaluation.yaml')).parent
 
 
+def default_out_folder(stem: str) -> Path:
+    """runs/<stem>-<date>, or -2, -3, ... where that exists and is not empty: a batch's default output folder."""
+    import time
+    base = Path('runs') / f"{stem}-{time.strftime('%Y%m%d')}"
+    out, i = base, 2
+    while out.exists() and any(out.iterdir()):
+        out = base.with_name(f'{base.name}-{i}')
+        i += 1
+    return out
+
+
 def snapshot_config(dest: Path, source: Path | None = None) -> Path:
     """Copy the configuration tree (default: ``config_root()``) to ``dest``; returns ``dest``."""
     shutil.copytree(Path(source) if source else config_root(), dest)

@@ -17,6 +17,7 @@ from pathlib import Path
 from hev_powertrain.errors import ConfigError
 
 from ..backend import add_backend_arguments, backend_from_args
+from ..resources import default_out_folder
 from . import folder as F
 from .runner import RESOURCES, execute_rows
 from .spec import StudySpecError, expand, load_spec, parse_spec
@@ -24,8 +25,9 @@ from .summary import write_summary
 
 
 def _parser(prog='hev-study'):
-    p = argparse.ArgumentParser(prog=prog, description=__doc__.split('\n\n')[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.split('\n\n')[0].replace('``', ''),
+                                epilog=__doc__.split('\n\n', 2)[2].replace('``', ''),
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('spec', nargs='?', default=None, help='study spec YAML [config/study.yaml]')
     p.add_argument('--out', '-o', default=None, help='study folder [runs/study-<date>]')
     p.add_argument('--resume', default=None, metavar='DIR', help='resume the study of this folder (its own spec)')
@@ -36,22 +38,13 @@ def _parser(prog='hev-study'):
     p.add_argument('--vehicle', default='', help='bags: vehicle YAML [config/vehicles/city_bus_18t.yaml]')
     p.add_argument('--retry-failed', action='store_true', help='run the failed runs of the table again')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
-    p.add_argument('--flush-every', type=int, default=20, help='write the table after this many results ...')
-    p.add_argument('--flush-s', type=float, default=10.0, help='... or after this many seconds')
+    p.add_argument('--flush-every', type=int, default=20, help='write the table after this many results [20] ...')
+    p.add_argument('--flush-s', type=float, default=10.0, help='... or after this many seconds [10]')
     add_backend_arguments(p)
     return p
 
 
-def _default_out(stem) -> Path:
-    base = Path('runs') / f"{stem}-{time.strftime('%Y%m%d')}"
-    out, i = base, 2
-    while out.exists() and any(out.iterdir()):
-        out = base.with_name(f'{base.name}-{i}')
-        i += 1
-    return out
-
-
-def _out_folder(out: Path, prog) -> dict | None:
+def _out_folder(out: Path) -> dict | None:
     """The manifest of an existing study folder (resume), None for a new one; a non-empty folder that is not a
     study is an error."""
     manifest = F.read_manifest(out)
@@ -117,7 +110,7 @@ def prepare_bags(folders, out: Path, manifest, settings: dict) -> tuple:
 
 
 # -------------------------------------------------------------------------------------- command line
-def _validate(args, prog):
+def _validate(args):
     if args.flush_every < 1 or not args.flush_s > 0:
         raise StudySpecError('command line', '--flush-every/--flush-s', (args.flush_every, args.flush_s),
                              'an integer >= 1 and a number of seconds > 0')
@@ -134,9 +127,9 @@ def _validate(args, prog):
 def _prepare(args, prog):
     """(out, rows, fn, extra args, shared, title) of the command line."""
     from .tasks import task_bag, task_study_run
-    _validate(args, prog)
-    out = Path(args.resume or args.out or _default_out('eval' if args.bags else 'study'))
-    manifest = _out_folder(out, prog)
+    _validate(args)
+    out = Path(args.resume or args.out or default_out_folder('eval' if args.bags else 'study'))
+    manifest = _out_folder(out)
     if args.resume and manifest is None:
         raise StudySpecError('command line', '--resume', args.resume, 'a study folder (with study.json)')
     if args.bags or (manifest or {}).get('kind') == 'bags':

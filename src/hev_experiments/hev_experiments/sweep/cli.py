@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 from hev_powertrain.errors import ConfigError
 
 from ..backend import BackendSpec, TaskFailed, add_backend_arguments, backend_from_args
+from ..resources import default_out_folder
 from .config import EQUAL_SOC_MODES, SweepConfigError, config_from_args
 from .variants import STRATEGY_TOKENS, build_variants
 
@@ -36,24 +36,25 @@ def _parser():
     return p
 
 
-def _default_out():
-    base = Path('runs') / f"sweep-{time.strftime('%Y%m%d')}"
-    out, i = base, 2
-    while out.exists() and any(out.iterdir()):
-        out = base.with_name(f'{base.name}-{i}')
-        i += 1
-    return out
+def _snapshot_and_load(cfg, out: Path):
+    """Copy the configuration tree into ``out/config`` and load from that copy everything the runs read; a mistake
+    in it (or an unknown driver) is one ConfigError, and then the folders this made are removed again."""
+    import shutil
 
-
-def _check_inputs(cfg):
-    """Drivers, cycle and every configuration file the runs read, from the configuration tree: a mistake is one
-    ConfigError here, before the output folder exists."""
-    from ..resources import config_root, load_resources
-    res = load_resources(config_root(), cycles=(cfg.cycle,))
-    bad = [d for d in cfg.drivers if d not in res.drivers]
-    if bad:
-        raise SweepConfigError('command line / config', 'drivers', bad, 'drivers of config/drivers.yaml: '
-                               + ', '.join(res.drivers))
+    from ..resources import load_resources, snapshot_config
+    made = [p for p in (out, out / 'config') if not p.exists()]
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        res = load_resources(snapshot_config(out / 'config'), cycles=(cfg.cycle,))
+        bad = [d for d in cfg.drivers if d not in res.drivers]
+        if bad:
+            raise SweepConfigError('command line / config', 'drivers', bad, 'drivers of config/drivers.yaml: '
+                                   + ', '.join(res.drivers))
+        return res
+    except ConfigError:
+        for p in reversed(made):
+            shutil.rmtree(p, ignore_errors=True)
+        raise
 
 
 def _eq33_ef(res):
@@ -66,16 +67,13 @@ def run_sweep(cfg, out: Path, backend: BackendSpec = BackendSpec(), figures: boo
     """The whole sweep into ``out``; returns the metrics.json document.  Every run reads ONE snapshot of the
     configuration (drivers, vehicle, style model, controller, evaluation), copied into ``out/config``: a file
     edited while the sweep runs cannot mix two versions, and the folder documents what was run."""
-    from ..resources import load_resources, snapshot_config
     from .execution import execute_sweep
     from .outputs import write_outputs
     variants = build_variants(cfg)
     if not variants:
         raise SweepConfigError('command line / config', 'strategies', list(cfg.strategies), 'at least one strategy')
-    _check_inputs(cfg)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    res = load_resources(snapshot_config(out / 'config'), cycles=(cfg.cycle,))
+    res = _snapshot_and_load(cfg, out)
     fig_driver = 'moderate-3' if 'moderate-3' in cfg.drivers else cfg.drivers[0]
     r, timing = execute_sweep(cfg, variants, res, backend, fig_driver, progress)
     return write_outputs(out, cfg, r, timing, fig_driver, figures, _eq33_ef(res))
@@ -99,7 +97,7 @@ def _prepare(argv):
     except ConfigError as exc:
         print(f'hev-sweep: {exc}', file=sys.stderr)
         return 2
-    out = Path(args.out) if args.out else _default_out()
+    out = Path(args.out) if args.out else default_out_folder('sweep')
     if args.out and out.exists() and any(out.iterdir()):
         print(f'hev-sweep: output folder {out} exists and is not empty; choose another with --out', file=sys.stderr)
         return 2

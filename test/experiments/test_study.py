@@ -195,6 +195,35 @@ def test_bad_input_run_is_recorded_failed_and_the_rest_goes_on(tmp_path):
         ['ok', 'failed', 'failed']
 
 
+def test_vehicle_files_are_a_factor(tmp_path):
+    """A lighter bus from a vehicle YAML next to the spec (its map CSVs copied with it), and a broken one."""
+    import shutil
+    src = Path(__file__).resolve().parents[2] / 'config' / 'vehicles'
+    veh = tmp_path / 'veh'
+    shutil.copytree(src, veh)
+    y = veh / 'city_bus_18t.yaml'
+    (veh / 'light.yaml').write_text(y.read_text().replace('mass: {value: 18000.0, unit: kg}',
+                                                          'mass: {value: 14000.0, unit: kg}'))
+    (veh / 'broken.yaml').write_text(y.read_text().replace('mass: {value: 18000.0, unit: kg}',
+                                                           'mass: {value: -1.0, unit: kg}'))
+    spec = _spec(tmp_path, 'study:\n  drivers: [moderate-1]\n  vehicles: [default, veh/light.yaml, veh/broken.yaml]\n'
+                           '  strategies: [ecms]\n  t_end: 45\n')
+    out = tmp_path / 'out'
+    assert main([str(spec), '-o', str(out), '--jobs', '1', '--no-figures']) == 0
+    recs = sorted(read_records(out).values(), key=lambda r: r['index'])
+    assert [(r['vehicle'], r['status']) for r in recs] == [('default', 'ok'), ('veh/light.yaml', 'ok'),
+                                                           ('veh/broken.yaml', 'failed')]
+    assert recs[1]['fuel_g'] < recs[0]['fuel_g']                       # the lighter bus burns less
+    assert "key 'body.mass.value'" in recs[2]['error'] and 'broken.yaml' in recs[2]['error']
+    kept = out / 'inputs' / 'vehicles' / '001-light'
+    assert (kept / 'light.yaml').is_file() and (kept / 'city_bus_18t_engine_bsfc.csv').is_file()
+    # the study reads its own copies: the originals may change or go
+    shutil.rmtree(veh)
+    assert main([str(spec), '-o', str(out), '--jobs', '1', '--no-figures', '--retry-failed']) == 0
+    assert [r['status'] for r in sorted(read_records(out).values(), key=lambda r: r['index'])] == \
+        ['ok', 'ok', 'failed']
+
+
 def test_bad_spec_and_folder_are_rejected(tmp_path, capsys):
     assert main([str(_spec(tmp_path, 'study:\n  drivers: [nobody]\n')), '-o', str(tmp_path / 'a')]) == 2
     assert "'study.drivers'" in capsys.readouterr().err and not (tmp_path / 'a').exists()

@@ -65,7 +65,8 @@ def test_spec_expands_into_runs():
     assert (r['driver'], r['seed'], r['cycle'], r['vehicle'], r['t_end']) == ('moderate-1', -1, 'ccbc', 'default', 30.0)
     assert expand(spec) == rows                                      # deterministic, ids stable
     for bad, key in (({'drivers': []}, 'study.drivers'), ({'seeds': [1.5]}, 'study.seeds'),
-                     ({'strategies': ['ecms', 'foo']}, 'study.strategies'), ({'lambdas': [float('nan')]}, 'study.lambdas'),
+                     ({'strategies': ['ecms', 'foo']}, 'study.strategies'),
+                     ({'lambdas': [float('nan')]}, 'study.lambdas'),
                      ({'t_end': 0}, 'study.t_end'), ({'lamdas': [0.1]}, 'study.lamdas')):
         with pytest.raises(StudySpecError, match=f"key '{key}'"):
             parse_spec({'study': bad}, 'x.yaml')
@@ -173,7 +174,8 @@ def test_resume_after_ctrl_c_skips_the_finished_runs(in_process, tmp_path):
     assert (out / 'study.parquet').read_bytes() == (in_process / 'study.parquet').read_bytes()
     # the same command on a finished study runs nothing
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0 and '40 run(s) already in the table were skipped' in r.stderr and ' 0 run(s) in' in r.stderr
+    assert r.returncode == 0 and '40 run(s) already in the table were skipped' in r.stderr
+    assert ' 0 run(s) in' in r.stderr
 
 
 def test_bad_input_run_is_recorded_failed_and_the_rest_goes_on(tmp_path):

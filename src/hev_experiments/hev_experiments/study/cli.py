@@ -162,7 +162,8 @@ def main(argv=None, prog='hev-study') -> int:
     if res.n_before:
         print(f'{prog}: {res.n_before} run(s) already in the table were skipped', file=sys.stderr)
     write_summary(out, list(res.records.values()), len(rows), title, figures=not args.no_figures)
-    print(f'{prog}: {res.n_ran} run(s) in {res.wall_s:.1f} s ({res.runs_per_min:.1f} runs/min); table: '
+    print(f'{prog}: {res.n_ran} run(s) in {res.wall_s:.1f} s ({res.runs_per_min:.1f} runs/min after a '
+          f'{res.startup_s:.1f}-s cluster start); table: '
           f'{len(res.records)} of {len(rows)} runs, {res.n_failed} failed -> {out}/study.parquet, {out}/summary.md',
           file=sys.stderr)
     if res.interrupted:

@@ -18,7 +18,8 @@ class StudyOutcome:
     n_runs: int                     # runs of the study
     n_before: int                   # already in the table when this session started (skipped)
     n_ran: int = 0                  # finished in this session
-    wall_s: float = 0.0
+    wall_s: float = 0.0             # the session: cluster start, runs, table
+    startup_s: float = 0.0          # of which the cluster's start (or connection)
     interrupted: bool = False
     records: dict = field(default_factory=dict)    # run_id -> record, everything in the table now
 
@@ -32,7 +33,9 @@ class StudyOutcome:
 
     @property
     def runs_per_min(self):
-        return 60.0 * self.n_ran / self.wall_s if self.wall_s > 0 else float('nan')
+        """Throughput once the cluster is up."""
+        run_s = self.wall_s - self.startup_s
+        return 60.0 * self.n_ran / run_s if run_s > 0 else float('nan')
 
 
 def todo_rows(rows, have: dict, retry_failed=False) -> list:
@@ -70,6 +73,7 @@ def execute_rows(out: Path, rows: list, fn, extra_args: tuple, shared: dict | No
     try:
         if tasks:
             with open_client(backend) as client:
+                outcome.startup_s = time.perf_counter() - t0
                 run_plan(client, tasks, shared, progress=prog, on_result=on_result,
                          on_error=lambda key, exc: _failed_record(by_key[key], exc))
     except KeyboardInterrupt:

@@ -140,6 +140,18 @@ def test_jobs_do_not_change_the_numbers(tiny1, tmp_path):
         assert (tiny1 / name).read_text() == (out2 / name).read_text(), name
 
 
+def test_an_existing_cluster_gives_the_same_numbers(tiny1, tmp_path):
+    """--scheduler: the tasks on a cluster this process did not start (a LocalCluster standing in for one)."""
+    from distributed import LocalCluster
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address='127.0.0.1:0') as cluster:
+        out = tmp_path / 'remote'
+        assert S.main(TINY + ['--out', str(out), '--scheduler', cluster.scheduler_address, '--no-figures']) == 0
+    a = S.strip_timing(json.loads((tiny1 / 'metrics.json').read_text()))
+    b = S.strip_timing(json.loads((out / 'metrics.json').read_text()))
+    assert a == b
+    assert S.main(TINY + ['--out', str(tmp_path / 'x'), '--scheduler', 'nonsense', '--no-figures']) == 2
+
+
 def test_runs_read_the_configuration_they_are_given(tmp_path, monkeypatch):
     """Two configuration trees in one process, no environment variable: each run reads the tree it is handed."""
     from hev_experiments.resources import snapshot_config

@@ -202,31 +202,51 @@ class TaskFailed(RuntimeError):
         super().__init__(f"task {' '.join(map(str, key))} failed: {type(exc).__name__}: {exc}")
 
 
-def submit_plan(client, tasks: list[Task], shared: dict | None = None) -> dict:
+def _batches(tasks, futures):
+    """Consecutive tasks with the same function, priority and arity whose inputs are all submitted already: one
+    ``client.map`` each (one message to the scheduler instead of one per task)."""
+    i = 0
+    while i < len(tasks):
+        t0, j = tasks[i], i + 1
+        while (j < len(tasks) and tasks[j].fn is t0.fn and tasks[j].priority == t0.priority
+               and len(tasks[j].args) == len(t0.args) and all(d in futures for d in tasks[j].deps)):
+            j += 1
+        yield tasks[i:j]
+        i = j
+
+
+def submit_plan(client, tasks: list[Task], shared: dict | None = None, batch: bool = False) -> dict:
     """Submit ``tasks`` (in an order where every task comes after those it refers to) and the ``shared`` inputs
     ({key: object}, each one Dask task so it is sent to a worker once and copied from worker to worker, and
-    recomputed if every copy is lost with its worker); returns {key: Future}."""
+    recomputed if every copy is lost with its worker); returns {key: Future}.  ``batch``: like tasks in one
+    ``client.map`` (a study's thousands of runs: 0.4 instead of 4 ms of this process's CPU per task; their order
+    among equal priorities is then Dask's, which is why the sweep, whose order was tuned, submits one by one)."""
     token = uuid.uuid4().hex[:10]
     futures = {}
     for key, obj in (shared or {}).items():
         futures[key] = client.submit(_identity, obj, key=key_name(key, token), pure=False, priority=100)
-    for t in tasks:
-        missing = [d for d in t.deps if d not in futures]
+    for group in (_batches(tasks, futures) if batch else ([t] for t in tasks)):
+        missing = [d for t in group for d in t.deps if d not in futures]
         if missing:
-            raise ValueError(f'plan order: task {t.key} refers to {missing} before they are submitted')
-        futures[t.key] = client.submit(t.fn, *_bind(t.args, futures), key=key_name(t.key, token), pure=False,
-                                       priority=-int(t.priority))
+            raise ValueError(f'plan order: task {group[0].key} refers to {missing} before they are submitted')
+        args = [_bind(t.args, futures) for t in group]
+        keys = [key_name(t.key, token) for t in group]
+        if len(group) == 1:
+            futs = [client.submit(group[0].fn, *args[0], key=keys[0], pure=False, priority=-int(group[0].priority))]
+        else:
+            futs = client.map(group[0].fn, *zip(*args), key=keys, pure=False, priority=-int(group[0].priority))
+        futures.update(zip([t.key for t in group], futs))
     return futures
 
 
 def run_plan(client, tasks: list[Task], shared: dict | None = None, progress=None, on_result=None,
-             on_error=None) -> dict:
+             on_error=None, batch: bool = False) -> dict:
     """Run a plan to the end; {key: result} of every task.  ``progress.update(key, weight)`` after each task;
     ``on_result(key, result)`` as results arrive (in completion order -- for incremental writing, never for
     anything that ends up in the numbers); ``on_error(key, exc)`` returns a stand-in result for a failed task
     (None: the plan stops with TaskFailed)."""
     from distributed import as_completed
-    futures = submit_plan(client, tasks, shared)
+    futures = submit_plan(client, tasks, shared, batch)
     by_future = {futures[t.key]: t for t in tasks}
     needed = {d for t in tasks for d in t.deps}       # results other tasks read stay on the workers until the end
     done = {}

@@ -108,8 +108,8 @@ def load_resources(config_dir, vehicles=(DEFAULT_VEHICLE_KEY,), cycles=('ccbc',)
     from .metrics import EvaluationConstants
     config_dir = Path(config_dir)
     errors = {}
-    vs = _load_each('vehicle', _as_map(vehicles), lambda p: load_vehicle(Path(p) if p else config_dir / DEFAULT_VEHICLE),
-                    strict, errors)
+    vs = _load_each('vehicle', _as_map(vehicles),
+                    lambda p: load_vehicle(Path(p) if p else config_dir / DEFAULT_VEHICLE), strict, errors)
     cs = {k: EvaluationConstants.load(config_dir / 'evaluation.yaml', vehicle=v) for k, v in vs.items()}
     return Resources(config_dir=str(config_dir), vehicles=vs, constants=cs,
                      cycles=_load_each('cycle', _as_map(cycles), lambda c: _load_cycle(config_dir, c), strict, errors),

@@ -75,7 +75,7 @@ def execute_rows(out: Path, rows: list, fn, extra_args: tuple, shared: dict | No
             with open_client(backend) as client:
                 outcome.startup_s = time.perf_counter() - t0
                 run_plan(client, tasks, shared, progress=prog, on_result=on_result,
-                         on_error=lambda key, exc: _failed_record(by_key[key], exc))
+                         on_error=lambda key, exc: _failed_record(by_key[key], exc), batch=True)
     except KeyboardInterrupt:
         outcome.interrupted = True
     finally:

@@ -15,7 +15,9 @@ from pathlib import Path
 
 
 def _parser():
-    p = argparse.ArgumentParser(prog='hev-eval', description=__doc__.split('\n\n')[0])
+    p = argparse.ArgumentParser(prog='hev-eval', description=__doc__.split('\n\n')[0],
+                                epilog='Every bag under folders, into a study table: hev-eval FOLDER... -o DIR '
+                                       '[--jobs N | --scheduler ADDR] (hev-eval FOLDER -o DIR --help).')
     p.add_argument('bags', nargs='+', help='bag directories (or .mcap files)')
     p.add_argument('--partial', action='store_true',
                    help='evaluate what a truncated or incomplete bag holds (flagged partial)')

@@ -14,6 +14,9 @@ from hev_experiments.evaluate_batch import wants_batch
 from hev_experiments.study import read_records
 from hev_experiments.study.bags import find_bags
 
+# every test reads bags that hev-run (a child process) recorded: ~25 s before the first test
+pytestmark = [pytest.mark.slow, pytest.mark.process]
+
 BIN = Path(sys.executable).parent
 
 
@@ -102,3 +105,28 @@ def test_one_by_one_evaluation_is_unchanged(bag_tree):
     assert r.returncode == 0 and 'moderate-3_ecms' in r.stdout and not list(Path.cwd().glob('runs/eval-*'))
     r = _eval([str(bag_tree / 'nothing-here'), '-o', str(bag_tree / 'o')])
     assert r.returncode == 2 and 'existing bag folders' in r.stderr and not (bag_tree / 'o').exists()
+
+
+def test_a_bag_outside_a_run_folder_is_described_by_its_own_run_description(bag_tree, tmp_path):
+    """No run folder around the bag: driver, strategy, cycle and t_end come from the run description the bag holds
+    (custom_data, written by hev-run); a bag whose description says its run should have gone on longer (a run
+    that stopped before the end of its cycle) is evaluated as partial, with the reason, in the batch form too."""
+    import shutil
+
+    from hev_experiments.evaluate import main as eval_main
+    loose = tmp_path / 'loose'
+    shutil.copytree(bag_tree / 'run' / 'bags' / 'moderate-3_aecms_style-lambda0.15', loose / 'a')
+    shutil.copytree(bag_tree / 'run' / 'bags' / 'moderate-3_ecms', loose / 'b')
+    meta = loose / 'b' / 'metadata.yaml'
+    text = meta.read_text()
+    assert "hev.end_s: '40.0'" in text
+    meta.write_text(text.replace("hev.end_s: '40.0'", "hev.end_s: '80.0'"))      # "the run was to reach 80 s"
+    out = tmp_path / 'o'
+    assert eval_main([str(loose), '-o', str(out), '--jobs', '1', '--no-figures']) == 0
+    a, b = sorted(read_records(out).values(), key=lambda r: r['index'])
+    assert (a['driver'], a['strategy'], a['cycle'], a['t_end'], a['status']) == ('moderate-3', 'aecms_style', 'ccbc',
+                                                                                40.0, 'ok')
+    assert a['variant'] is None and a['lambda_style'] is None          # not in the description: left empty
+    assert a['completeness_checked'] is True and not a.get('partial')
+    assert b['status'] == 'partial' and b['partial'] is True and b['strategy'] == 'ecms'
+    assert 'did not finish its cycle' in b['error'] and 'of 80.00 s' in b['error']

@@ -72,6 +72,7 @@ def test_spec_expands_into_runs():
             parse_spec({'study': bad}, 'x.yaml')
 
 
+@pytest.mark.slow
 def test_two_workers_give_the_in_process_table_byte_for_byte(in_process, tmp_path):
     out = tmp_path / 'two'
     assert main([str(in_process / 'study.yaml'), '-o', str(out), '--jobs', '2']) == 0
@@ -102,6 +103,7 @@ def _one_run_metrics(row):
     return one_run(spec, res)[1]
 
 
+@pytest.mark.slow
 def test_table_holds_the_offline_metrics_of_each_run(in_process):
     recs = sorted(read_records(in_process).values(), key=lambda r: r['index'])
     for r in (recs[0], recs[-1]):
@@ -111,6 +113,7 @@ def test_table_holds_the_offline_metrics_of_each_run(in_process):
     assert recs[-1]['driver'] == 'aggressive-2' and recs[-1]['seed'] == 7
 
 
+@pytest.mark.slow
 def test_killed_worker_costs_a_retry_not_the_study(in_process, tmp_path):
     from distributed import Client, LocalCluster
     with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address='127.0.0.1:0') as cluster, \
@@ -141,11 +144,22 @@ def _parts(out):
     return sorted(d.glob('part-*.parquet')) if d.is_dir() else []
 
 
+def _sigint_default(cmd):
+    """``cmd`` run with SIGINT at its default: a process started in the background by a non-interactive shell (a
+    CI runner, nohup, ``cmd &`` in a script) has SIGINT ignored, and its children inherit that -- the study would
+    never see the Ctrl-C this test sends."""
+    return [sys.executable, '-c', 'import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); '
+            'os.execv(sys.argv[1], sys.argv[1:])', *cmd]
+
+
+@pytest.mark.slow
+@pytest.mark.process
 def test_resume_after_ctrl_c_skips_the_finished_runs(in_process, tmp_path):
     out = tmp_path / 'resumed'
     cmd = [str(BIN / 'hev-study'), str(in_process / 'study.yaml'), '-o', str(out), '--jobs', '2', '--flush-every',
            '1', '--no-figures']
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(_sigint_default(cmd), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
     try:
         deadline = time.monotonic() + 600
         while len(_parts(out)) < 3 and proc.poll() is None and time.monotonic() < deadline:
@@ -247,6 +261,8 @@ def test_bad_spec_and_folder_are_rejected(tmp_path, capsys):
     assert "key 't_end'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+@pytest.mark.process
 def test_existing_cluster_from_the_dask_cli(tmp_path):
     """hev-study --scheduler against a `dask scheduler` + `dask worker` started here."""
     spec = _spec(tmp_path, 'study:\n  drivers: [moderate-2, aggressive-2]\n  strategies: [ecms, aecms_style]\n'

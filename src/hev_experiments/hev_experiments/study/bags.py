@@ -2,8 +2,9 @@
 
 A bag is a rosbag2 directory (``metadata.yaml`` and/or ``*.mcap`` in it) or a lone ``.mcap`` file.  Where the
 bag sits in an ``hev-run`` run folder (``<run>/bags/<label>``), the run's ``metrics.json`` names its spec (driver,
-strategy, lambda, ...), which fills the spec columns; otherwise they stay empty.  The workers read the bags by
-path: on a cluster the folders must be on storage every worker sees.
+strategy, lambda, ...), which fills the spec columns; otherwise the run description the bag itself holds
+(driver, strategy, cycle, t_end: hev-run and the launch file store it) fills those it has, the rest stay empty.
+The workers read the bags by path: on a cluster the folders must be on storage every worker sees.
 """
 from __future__ import annotations
 
@@ -70,11 +71,35 @@ def _spec_fields(spec: dict | None) -> dict:
         return none
 
 
+def _recorded_fields(bag: str) -> dict:
+    """The spec columns the bag's own run description gives (``run.recorded_run``: driver, strategy, cycle,
+    t_end, stored by hev-run and the launch file in the bag's custom_data); the rest (lambda, s0, ...) stays
+    empty: the description does not hold them."""
+    from ..run import recorded_run
+    try:
+        run = recorded_run(bag)
+    except Exception:                   # an unreadable bag: its evaluation task records why (module tasks)
+        return {}
+    out = {}
+    for col, key in (('driver', 'hev.driver'), ('strategy', 'hev.strategy'), ('cycle', 'hev.cycle')):
+        if run.get(key):
+            out[col] = run[key]
+    try:
+        out['t_end'] = float(run['hev.t_end_s'])
+    except (KeyError, ValueError):
+        pass
+    return out
+
+
 def bag_rows(paths, settings: dict) -> list[dict]:
-    """The rows of a bag evaluation: one per bag, in sorted order; the run id covers the bag and the settings."""
+    """The rows of a bag evaluation: one per bag, in sorted order; the run id covers the bag and the settings.
+    The spec columns come from the run folder's metrics.json, else from the bag's run description."""
     cache = {}
     rows = []
     for i, bag in enumerate(find_bags(paths)):
-        fields = _spec_fields(_run_folder_specs(Path(bag), cache))
+        spec = _run_folder_specs(Path(bag), cache)
+        fields = _spec_fields(spec)
+        if spec is None:
+            fields.update(_recorded_fields(bag))
         rows.append({'run_id': run_id({'bag': bag, **settings}), 'index': i, 'source': 'bag', 'bag': bag, **fields})
     return rows

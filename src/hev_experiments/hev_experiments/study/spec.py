@@ -21,12 +21,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from hev_powertrain.errors import ConfigError
+from hev_powertrain.params import BadValue
+from hev_powertrain.params import integer as integer_check
 
+from ..sweep.config import checked, in_range
 from ..sweep.variants import STRATEGY_TOKENS, resolve_token
 
 DEFAULT_VEHICLE = 'default'
@@ -56,9 +58,7 @@ class StudySpec:
 
 
 def _number(file, key, v, lo, hi):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and lo <= v <= hi):
-        raise StudySpecError(file, key, v, f'a number in [{lo}, {hi}]')
-    return float(v)
+    return checked(StudySpecError, file, key, v, in_range(lo, hi))
 
 
 def _names(file, key, v):
@@ -72,11 +72,13 @@ def _names(file, key, v):
 def _numbers(file, key, v, lo, hi, integer=False):
     if not isinstance(v, list) or not v:
         raise StudySpecError(file, key, v, 'a non-empty list of numbers')
+    check = integer_check(lo, hi, what=f'a list of integers in [{lo}, {hi}]') if integer else in_range(lo, hi)
     out = []
     for x in v:
-        if integer and (isinstance(x, bool) or not isinstance(x, int) or not lo <= x <= hi):
-            raise StudySpecError(file, key, v, f'a list of integers in [{lo}, {hi}]')
-        out.append(int(x) if integer else _number(file, key, x, lo, hi))
+        try:
+            out.append(check(x))
+        except BadValue as exc:          # a bad seed names the list, a bad number itself
+            raise StudySpecError(file, key, v if integer else x, exc.expected) from None
     if len(set(out)) != len(out):
         raise StudySpecError(file, key, v, 'each value once')
     return tuple(out)

@@ -10,6 +10,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from hev_powertrain.errors import ConfigError
+from hev_powertrain.params import BadValue, boolean, integer, number
 
 from .variants import STRATEGY_TOKENS
 
@@ -48,23 +49,32 @@ class SweepConfig:
     source: str = '<defaults>'
 
 
+def checked(error, file, key, v, check):
+    """``check(v)`` (a hev_powertrain.params check: the converted value); its BadValue as the one-line
+    ``error(file, key, v, expected)`` of the batch's configuration."""
+    try:
+        return check(v)
+    except BadValue as exc:
+        raise error(file, key, v, exc.expected) from None
+
+
+def in_range(lo, hi):
+    """The check of a finite number in [lo, hi] (not a bool; returned as float), phrased as every key of the batch
+    configurations is: 'a number in [lo, hi]'."""
+    return number(lo, hi, what=f'a number in [{lo}, {hi}]')
+
+
 def num(file, key, v, lo, hi):
     """``v`` as a float if it is a finite number in [lo, hi] (not a bool), else SweepConfigError."""
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and lo <= v <= hi):
-        raise SweepConfigError(file, key, v, f'a number in [{lo}, {hi}]')
-    return float(v)
+    return checked(SweepConfigError, file, key, v, in_range(lo, hi))
 
 
 def _integer(file, key, v, lo, hi):
-    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-        raise SweepConfigError(file, key, v, f'an integer in [{lo}, {hi}]')
-    return v
+    return checked(SweepConfigError, file, key, v, integer(lo, hi))
 
 
 def _boolean(file, key, v):
-    if not isinstance(v, bool):
-        raise SweepConfigError(file, key, v, 'true or false')
-    return v
+    return checked(SweepConfigError, file, key, v, boolean())
 
 
 def _choice(file, key, v, allowed, expected):

@@ -102,17 +102,20 @@ def load_resources(config_dir, vehicles=(DEFAULT_VEHICLE_KEY,), cycles=('ccbc',)
     from hev_ecms_controller.config import load_params
     from hev_plant_sim.drivers import DRIVERS_FILE, load_drivers_config
     from hev_powertrain.config import DEFAULT_VEHICLE, load_vehicle
+    from hev_powertrain.paths import config_path
     from hev_style_recognizer import model_io
-    from hev_style_recognizer.defaults import MODEL_FILE
+    from hev_style_recognizer.defaults import default_model_path
 
     from .metrics import EvaluationConstants
     config_dir = Path(config_dir)
     errors = {}
+    # config_path(rel, config_dir): only in that tree, a missing file is one error naming the tree
     vs = _load_each('vehicle', _as_map(vehicles),
-                    lambda p: load_vehicle(Path(p) if p else config_dir / DEFAULT_VEHICLE), strict, errors)
-    cs = {k: EvaluationConstants.load(config_dir / 'evaluation.yaml', vehicle=v) for k, v in vs.items()}
+                    lambda p: load_vehicle(Path(p) if p else config_path(DEFAULT_VEHICLE, config_dir)), strict, errors)
+    evaluation = config_path('evaluation.yaml', config_dir)
+    cs = {k: EvaluationConstants.load(evaluation, vehicle=v) for k, v in vs.items()}
     return Resources(config_dir=str(config_dir), vehicles=vs, constants=cs,
                      cycles=_load_each('cycle', _as_map(cycles), lambda c: _load_cycle(config_dir, c), strict, errors),
-                     drivers=load_drivers_config(config_dir / DRIVERS_FILE),
-                     model=model_io.load(config_dir / MODEL_FILE),
-                     ecms_base=load_params(config_dir / 'ecms_controller.yaml'), errors=errors)
+                     drivers=load_drivers_config(config_path(DRIVERS_FILE, config_dir)),
+                     model=model_io.load(default_model_path(config_dir)),
+                     ecms_base=load_params(config_dir=config_dir), errors=errors)

@@ -36,9 +36,10 @@ DP benchmark (``hev_experiments.dp``; the frontier method: ``dp_tasks``)
   every strategy: see ``dp_tasks``.  Why (b): Eq. 33 credits charge at 1 / (Q eta_e eta_m) with eta_e eta_m = 0.36
   (config/evaluation.yaml), i.e. at an EF of 2.78, not at the optimum's marginal value of charge (the co-state as
   an EF, reported), so on xi alone a strategy that over-charges can look better than the optimum.
-* regeneration at delta = 1.0 (the rated charging torque; config/sweep.yaml ``dp.delta``): the 1.2 overload of
-  Eq. 31 is a short-time rating that the DP, without a thermal model, could use at every stop; AECMS-style uses it
-  while the driver is aggressive, so on aggressive drivers it may beat this DP by the extra recovered energy.
+* regeneration up to delta = 1.2 (config/sweep.yaml ``dp.delta``, the DP's default): the Eq. 31 overload that
+  AECMS-style may use while the driver is aggressive, with the rated rule (delta = 1) and less among the DP's
+  choices, so that every strategy is inside the DP's choice set and the gap to the DP is a gap to a bound.  (The
+  DP, without a thermal model, may use the overload at every stop: a bound, not a drivable policy.)
 """
 from .claims import (FAIL, NA, NOT, PARTLY, PASS, REPRODUCED, SOC_REF, check_calibration, check_dp_lower_bound,
                      check_style_near_dp, check_style_soc_end, claim1_aggressiveness, claim2_moderate_charging,

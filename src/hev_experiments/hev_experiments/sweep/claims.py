@@ -163,9 +163,9 @@ def check_style_near_dp(gaps, drivers, style, limit=3.0):
 
 
 def check_dp_lower_bound(gaps, drivers, names, tol_pct=0.05):
-    """Self-check of the DP: a strategy with the same regeneration rule (delta = 1: ECMS, AECMS-SoC, the hindsight
-    ECMS) on the same trajectory cannot burn less than the DP at its own final SoC (gap (b) >= 0, up to the
-    frontier bracket and ``tol_pct``)."""
+    """Self-check of the DP: a strategy whose regeneration is among the DP's choices (every strategy for the default
+    delta = 1.2; ECMS, AECMS-SoC and the hindsight ECMS for delta = 1) on the same trajectory cannot burn less than
+    the DP at its own final SoC (gap (b) >= 0, up to the frontier bracket and ``tol_pct``)."""
     viol, worst = {}, None
     for d in drivers:
         for n in names:
@@ -177,8 +177,8 @@ def check_dp_lower_bound(gaps, drivers, names, tol_pct=0.05):
             worst = v if worst is None else min(worst, v)
             if v < -(br + tol_pct):
                 viol[f'{d}/{n}'] = v
-    return {'id': 'dp_lower_bound', 'title': 'DP at equal final SoC ≤ every δ = 1 strategy (ECMS, AECMS-SoC, '
-                                             'hindsight ECMS): the benchmark is a lower bound',
+    return {'id': 'dp_lower_bound', 'title': 'DP at equal final SoC ≤ every strategy whose regeneration is among the '
+                                             'DP\'s choices (' + ', '.join(names) + '): the benchmark is a lower bound',
             'values': viol if viol else {'lowest gap (b) [%]': worst},
             'verdict': NA if worst is None else (PASS if not viol else FAIL)}
 
@@ -190,8 +190,9 @@ def check_style_soc_end(metrics, drivers, variant, soc_ref=SOC_REF, tol=0.02):
             'values': vals, 'verdict': NA if ok is None else (PASS if ok else FAIL)}
 
 
-def evaluate_claims(r) -> tuple[list, list]:
-    """(claims, checks) of a SweepResults; the verdicts need the variants they compare (else 'not evaluated')."""
+def evaluate_claims(r, dp_delta) -> tuple[list, list]:
+    """(claims, checks) of a SweepResults; the verdicts need the variants they compare (else 'not evaluated').
+    ``dp_delta``: the DP's regeneration limit (config ``dp.delta``), which decides the strategies it bounds."""
     m, drivers, groups, fixed, style = r.metrics, r.drivers, r.groups, r.fixed, r.style_key
     claims = [claim1_aggressiveness(m, drivers, fixed) if fixed else {'id': 1, 'title': 'needs ecms_fixed',
                                                                        'verdict': NA},
@@ -207,8 +208,8 @@ def evaluate_claims(r) -> tuple[list, list]:
             claims.append(fn(m, drivers, groups, 'ecms_s0', style))
     checks = [check_calibration(m, drivers, groups, v) for v in (fixed, 'ecms_s0') if v and v in m[drivers[0]]]
     if r.dp:
-        checks.append(check_dp_lower_bound(r.gaps, drivers, [v.key for v in r.variants if v.strategy in
-                                                             ('ecms', 'aecms_soc')] + ['hindsight_ecms']))
+        inside = [v.key for v in r.variants if dp_delta >= 1.2 or v.strategy in ('ecms', 'aecms_soc')]
+        checks.append(check_dp_lower_bound(r.gaps, drivers, inside + ['hindsight_ecms']))
     if style and r.dp:
         checks.append(check_style_near_dp(r.gaps, drivers, style))
     soc_v = next((v.key for v in r.variants if v.strategy == 'aecms_style_soc'), None)
@@ -293,7 +294,7 @@ def _why_3(c, r):
                    'value of charge at those final SoCs is only ' + _list(lam, '{:.2f}')
                    + ' (DP co-state as an EF): on ξ the deficit costs more than the fuel it saved')
     if all(x is not None and y is not None for x, y in b3.values()):
-        out.append('on fuel at equal final SoC (gap (b) to the δ = 1 DP) the AECMS-style is no worse than '
+        out.append('on fuel at equal final SoC (gap (b) to the DP) the AECMS-style is no worse than '
                    f"{c['base']}: " + ', '.join(f'{d}: {x:+.2f} % vs {y:+.2f} %' for d, (x, y) in b3.items()))
     return out
 
@@ -307,8 +308,8 @@ def _why_dp_gap(c, r):
     neg = {d: c['gap_fuel_equal_soc_pct'][d] for d in r.drivers if (c['gap_fuel_equal_soc_pct'].get(d) or 0) < 0}
     if not neg:
         return []
-    return ['negative gaps (' + _list(neg, '{:+.2f} %') + '): AECMS-style\'s 1.2 overload regeneration recovers '
-            'braking energy the δ = 1 DP may not, so that DP is no lower bound for it']
+    return ['negative gaps (' + _list(neg, '{:+.2f} %') + '): with a DP δ below 1.2, AECMS-style\'s 1.2 overload '
+            'recovers braking energy that DP may not, so it is no lower bound for it']
 
 
 def _why_calibration(c, r):

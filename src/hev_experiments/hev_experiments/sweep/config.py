@@ -31,7 +31,8 @@ class SweepConfig:
     style_soc_lambda: float = 0.15
     soc0: float = 0.6
     dp_enabled: bool = True
-    dp_delta: float = 1.0
+    dp_delta: float = 1.2
+    strategy_s0: float = 0.0     # s0 of the ecms / aecms_* variants (<= 0: derived from the maps)
     dp_boundary_line: bool = True
     dp_demand_source: str = 'delivered'
     equal_soc: str = 'all'
@@ -86,7 +87,8 @@ def _choice(file, key, v, allowed, expected):
 # the keys of each section: (yaml key, SweepConfig field, parser(file, dotted key, value))
 _TOP = (('ecms_fixed_s', 'ecms_fixed_s', lambda f, k, v: num(f, k, v, 0.5, 6.0)),
         ('style_soc_lambda', 'style_soc_lambda', lambda f, k, v: num(f, k, v, 0.0, 2.0)),
-        ('soc0', 'soc0', lambda f, k, v: num(f, k, v, 0.3, 0.9)))
+        ('soc0', 'soc0', lambda f, k, v: num(f, k, v, 0.3, 0.9)),
+        ('s0', 'strategy_s0', lambda f, k, v: num(f, k, v, 0.0, 6.0)))
 _DP = (('enabled', 'dp_enabled', _boolean),
        ('boundary_line', 'dp_boundary_line', _boolean),
        ('delta', 'dp_delta', lambda f, k, v: num(f, k, v, 0.1, 3.0)),

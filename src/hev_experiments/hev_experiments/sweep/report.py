@@ -72,7 +72,8 @@ def _paper_tables(r):
         return md
     s0s = sorted({round(m[d]['ecms_s0']['s0_used'], 6) for d in drivers if 'ecms_s0' in m[d]})
     cols, rows, paper = table_iv(m, drivers, r.variants)
-    md += [f'## Table IV analogue — ξ of ECMS(s0 = {", ".join(f"{s:.4f}" for s in s0s)}, derived) vs AECMS-style\n',
+    derived = ', derived' if any(v.key == 'ecms_s0' and v.s0 <= 0 for v in r.variants) else ''
+    md += [f'## Table IV analogue — ξ of ECMS(s0 = {", ".join(f"{s:.4f}" for s in s0s)}{derived}) vs AECMS-style\n',
            md_table(cols, rows + paper),
            '(CSV: `table_iv.csv`; improvement = (ξ_ECMS − ξ_AECMS) / ξ_ECMS; paper: s0 = 2.6.)\n']
     if r.best is not None:

@@ -1,13 +1,14 @@
 """Strategy tokens -> the strategy variants a batch runs (shared by hev-sweep and hev-study).
 
 A token names a controller strategy (hev_ecms_controller.strategies) and how the batch sets it up:
-``ecms_fixed`` = constant EF s = ``ecms_fixed_s`` (Table III); ``ecms`` = constant EF s0 derived from the maps;
+``ecms_fixed`` = constant EF s = ``ecms_fixed_s`` (Table III); ``ecms`` = constant EF s0 (given, e.g. the paper's
+2.6 of Tables IV-V, or <= 0: derived from the maps);
 ``aecms_soc`` = Eq. 29; ``aecms_style`` = Eq. 30, once per lambda; ``aecms_style_soc`` = both (ours).  The
 resolution is ``resolve_token`` alone (a strategy registry can replace it).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 STRATEGY_TOKENS = ('ecms_fixed', 'ecms', 'aecms_soc', 'aecms_style', 'aecms_style_soc')
 
@@ -53,9 +54,22 @@ def resolve_token(tok, lambdas, ecms_fixed_s=2.5, style_soc_lambda=0.15, s0=0.0)
 
 
 def build_variants(cfg) -> list[Variant]:
-    """The strategy variants of a sweep, in the fixed order of STRATEGY_TOKENS then lambda."""
-    return [v for tok in STRATEGY_TOKENS if tok in cfg.strategies
-            for v in resolve_token(tok, cfg.lambdas, cfg.ecms_fixed_s, cfg.style_soc_lambda)]
+    """The strategy variants of a sweep, in the fixed order of STRATEGY_TOKENS then lambda.  ``cfg.strategy_s0``
+    (config ``sweep.s0``; 2.6 = the paper's Tables IV-V) is the s0 of every variant but ecms_fixed (<= 0: derived).
+    The keys name the variant's role whatever s0 is (``ecms_s0`` = the ECMS at the sweep's s0), so the tables,
+    claims and metrics.json of a sweep keep their names."""
+    s0 = cfg.strategy_s0 if cfg.strategy_s0 > 0 else 0.0
+    out = []
+    for tok in STRATEGY_TOKENS:
+        if tok not in cfg.strategies:
+            continue
+        for v in resolve_token(tok, cfg.lambdas, cfg.ecms_fixed_s, cfg.style_soc_lambda):
+            if tok == 'ecms_fixed':
+                out.append(v)
+            else:
+                title = f'ECMS (s0{f" = {s0:g}" if s0 > 0 else ""})' if tok == 'ecms' else v.title
+                out.append(replace(v, s0=s0, title=title))
+    return out
 
 
 def driver_group(name: str, truth_share=None) -> str:

@@ -131,11 +131,22 @@ def open_client(spec: BackendSpec, connect_timeout_s: float = 30.0):
             cluster.close()
 
 
+class _ClosingSchedulerNoise(logging.Filter):
+    """Drops a worker's "Failed to communicate with scheduler during heartbeat" error (with its traceback).  In a
+    cluster we start, the scheduler runs in this process: it is gone only when we close the cluster (Ctrl-C, the
+    end of the batch), the worker is closed a moment later, and a heartbeat that fell in between is no fault."""
+
+    def filter(self, record):
+        return 'Failed to communicate with scheduler during heartbeat' not in record.getMessage()
+
+
 def dask_setup(worker):
     """Preloaded in the worker processes of the clusters we start: Ctrl-C (SIGINT to the terminal's process group)
     is this process's to handle -- it closes the cluster -- so the workers ignore it instead of each printing a
-    KeyboardInterrupt traceback."""
+    KeyboardInterrupt traceback; and a heartbeat that meets the closing scheduler is not reported
+    (_ClosingSchedulerNoise)."""
     import signal
+    logging.getLogger('distributed.worker').addFilter(_ClosingSchedulerNoise())
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     except ValueError:              # pragma: no cover - not the main thread of the worker process

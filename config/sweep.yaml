@@ -20,13 +20,13 @@ sweep:
     enabled: true
     delta: 1.2                 # Eq. 31 delta of the DP's regeneration: up to the 1.2 overload AECMS-style may use
                                # (delta_a), the rated rule among the choices, so the DP bounds every strategy
-                               # (sweep.py "DP benchmark"); 1.0 = the rated limit only
+                               # (hev_experiments.sweep, "DP benchmark"); 1.0 = the rated limit
     boundary_line: true        # dp.DPOptions.boundary_line: without it, the infeasible region creeps up one SoC
                                # cell per forced-discharge step (aggressive drivers: the DP burnt 20 % more than
                                # the ECMS at the same final SoC); with it, 41 SoC points are converged (moderate-2,
                                # EF 2.5: fuel - lambda dSoC 1710.3 g at 41 and 121 points, = plain DP at 481)
     demand_source: delivered   # the torque the ECMS(s0) run delivered (the trajectory driven), not the pedal
-                               # demand, which the controllers cannot meet at launches below idle speed (sweep.py)
+                               # demand, which the controllers cannot meet at launches below idle speed (hev_experiments.sweep)
     equal_soc: all             # (b) fuel at equal final SoC for: all | best (ECMS(s0) + best AECMS-style) | none
     frontier_max_gap: 0.05     # DP frontier points at most this far apart (in final SoC) around every strategy's
                                # SoC_f: F between two points is bracketed by the tangents and the chord, a gap

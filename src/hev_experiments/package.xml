@@ -4,8 +4,10 @@
   <name>hev_experiments</name>
   <version>0.1.0</version>
   <description>Experiment runner of the HEV graph: hev-run (the three nodes + recorder in lockstep), hev-sweep (offline
-  batch path), metrics (Eq. 32-33, Tables III-V), the dynamic-programming optimum, report and figures; hev-style-train / hev-style-eval (the recogniser's training data from the
-  closed loop); hev-calibrate (plant and drivers fitted to Table III) and hev-ablation; and the launch file of the graph.</description>
+  batch path) and hev-study / hev-eval FOLDER (studies and bag folders on a Dask cluster, Parquet tables), metrics
+  (Eq. 32-33, Tables III-V), the dynamic-programming optimum, report and figures; hev-style-train / hev-style-eval
+  (the recogniser's training data from the closed loop); hev-calibrate (plant and drivers fitted to Table III) and
+  hev-ablation; and the launch file of the graph.</description>
   <maintainer email="maintainers@hev-aecms.invalid">HEV AECMS maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -23,6 +25,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-dask</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-pyarrow</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

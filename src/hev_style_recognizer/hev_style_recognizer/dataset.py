@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hev_msgs_py.data import MOVING_SPEED_MPS
+
 from .estimator import CLASSES
 from .tracker import ACCEL_ABS_MAX, BRAKE_RANGE, SPEED_RANGE, THROTTLE_RANGE, FeatureExtractor, StyleTracker
 
@@ -137,14 +139,18 @@ def load_csv(path, label=None) -> Recording:
 # --------------------------------------------------------------------------------------------------------------
 # training
 # --------------------------------------------------------------------------------------------------------------
-def training_samples(recs, features, idle_speed_mps):
+def training_samples(recs, features, idle_speed_mps, period_s=None):
     """(X, y): the MOVING (speed > idle), labelled samples accepted by the tracker's validity rules, with their
-    features computed by the tracker's FeatureExtractor (so training sees what the tracker sees)."""
-    Xs, ys = [], []
-    for rec in recs:
+    features computed by the tracker's FeatureExtractor (so training sees what the tracker sees).
+
+    With ``period_s`` also the window id of each sample, (X, y, groups): one id per recording and period of
+    ``period_s`` (Eq. 25's windows; for ``StyleRecognizer.fit(X, y, groups)``)."""
+    T_ns = None if period_s is None else int(round(float(period_s) * 1e9))
+    Xs, ys, gs = [], [], []
+    for r_i, rec in enumerate(recs):
         fx = FeatureExtractor(features)
         push = fx.push
-        rows, labs = [], []
+        rows, labs, per = [], [], []
         st, th, ac, sp, br, lb = (rec.stamp_ns.tolist(), rec.throttle.tolist(), rec.accel.tolist(),
                                   rec.speed.tolist(), rec.brake.tolist(), rec.label.tolist())
         for i in range(len(st)):
@@ -152,14 +158,23 @@ def training_samples(recs, features, idle_speed_mps):
             if row is not None and lb[i] >= 0 and sp[i] > idle_speed_mps:
                 rows.append(row)
                 labs.append(lb[i])
+                per.append(st[i])
         if rows:
             X = np.array(rows, dtype=float)
             ok = np.all(np.isfinite(X), axis=1)
             Xs.append(X[ok])
             ys.append(np.array(labs, dtype=np.int64)[ok])
+            if T_ns is not None:
+                gs.append(r_i * _GROUP_STRIDE + np.array(per, dtype=np.int64)[ok] // T_ns)
     if not Xs:
-        return np.empty((0, len(features))), np.empty(0, dtype=np.int64)
-    return np.vstack(Xs), np.concatenate(ys)
+        empty = (np.empty((0, len(features))), np.empty(0, dtype=np.int64))
+        return empty if T_ns is None else empty + (np.empty(0, dtype=np.int64),)
+    out = (np.vstack(Xs), np.concatenate(ys))
+    return out if T_ns is None else out + (np.concatenate(gs),)
+
+
+#: window ids: recording index * this + period index (10^9 periods = 31 years of 1-s periods per recording)
+_GROUP_STRIDE = 1_000_000_000
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -179,11 +194,12 @@ def track_recording(model, rec, period_s=1.0, idle_speed_mps=None):
     return tr, out
 
 
-def period_truth(rec, T_ns, idle_speed_mps):
+def period_truth(rec, T_ns, moving_speed_mps=MOVING_SPEED_MPS):
     """{period index j: truth} with truth = majority label (1 aggressive, 0 moderate) of the period's MOVING
-    (speed > idle) labelled samples; a tie or no such sample gives -1 (the period is not scored)."""
+    (speed > ``moving_speed_mps``, by default the contract's MOVING_SPEED_MPS, the definition hev-run / hev-eval
+    score with too) labelled samples; a tie or no such sample gives -1 (the period is not scored)."""
     sp = rec.speed
-    ok = np.isfinite(sp) & (sp > idle_speed_mps) & (rec.label >= 0)
+    ok = np.isfinite(sp) & (sp > moving_speed_mps) & (rec.label >= 0)
     if not np.any(ok):
         return {}
     j = rec.stamp_ns[ok] // T_ns
@@ -225,7 +241,7 @@ def evaluate(model, recs, period_s=1.0, idle_speed_mps=None, log=None):
     for rec in recs:
         t0 = time.perf_counter()
         tr, ests = track_recording(model, rec, period_s, idle_speed_mps)
-        truth_of = period_truth(rec, tr.T_ns, tr.idle_speed_mps)
+        truth_of = period_truth(rec, tr.T_ns)
         lv = [e.level for e in ests]
         truth = [truth_of.get(e.stamp_ns // tr.T_ns - 1, -1) for e in ests]
         res = {'name': rec.name, 'meta': dict(rec.meta), 'samples': len(rec), 'dropped': tr.dropped_by_reason}
@@ -241,6 +257,7 @@ def evaluate(model, recs, period_s=1.0, idle_speed_mps=None, log=None):
     total = _metrics(all_lv, all_tr)
     return {'period_s': float(period_s),
             'idle_speed_mps': float(model.idle_speed_mps if idle_speed_mps is None else idle_speed_mps),
+            'moving_speed_mps': MOVING_SPEED_MPS,
             'features': list(model.features_), 'levels': list(HIST_LEVELS), 'sources': sources, 'total': total}
 
 
@@ -251,7 +268,8 @@ def percent(x):
 
 def format_eval(result) -> str:
     lines = [f"Per-period accuracy (Eq. 26) at T = {result['period_s']:g} s, features "
-             f"{','.join(result['features'])}; truth = majority label of the period's moving samples; "
+             f"{','.join(result['features'])}; truth = majority label of the period's moving samples "
+             f"(speed > {MOVING_SPEED_MPS:g} m/s); "
              'idle periods (level 0) not scored',
              f"  {'source':<22s}{'periods':>8s}{'mod n':>8s}{'moderate':>10s}{'agg n':>8s}{'aggressive':>11s}"
              f"{'idle*':>7s}{'dropped':>9s}"]

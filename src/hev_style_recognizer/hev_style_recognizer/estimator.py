@@ -24,8 +24,9 @@ additions.  ``np.interp`` clamps queries outside the grid to the edge value: bey
 outside the training range the posterior is taken as constant (documented approximation).
 
 All training-time quantities (posterior errors Eq. 23, entropies, weights, the Delta P normal fit) are computed
-with the same tables, so training and inference are consistent.  No randomness is involved: fitting the same
-data twice gives bit-identical attributes.
+with the same tables, so training and inference are consistent.  No randomness is involved, and every
+reduction and transcendental function of ``fit`` is exactly/correctly rounded (:mod:`.exactmath`): fitting the
+same data gives bit-identical attributes on every machine, not only twice on one.
 """
 from __future__ import annotations
 
@@ -33,7 +34,8 @@ import math
 from numbers import Integral, Real
 
 import numpy as np
-from scipy.special import entr
+
+from . import exactmath as xm
 
 LABEL_MODERATE = 0
 LABEL_AGGRESSIVE = 1
@@ -43,6 +45,18 @@ LEVELS = (-3, -2, -1, 1, 2, 3)
 #: Eq. 25 text: "the idle condition is meaningless and its driving level is 0".
 IDLE_LEVEL = 0
 _LEVELS_ARR = np.array(LEVELS, dtype=np.int64)
+#: How Delta P is cut into the six levels (``level_fit``):
+#: 'normal'       -- the paper's Table II: a normal fit N(mu, sigma) of Delta P, cuts at mu + k sigma, k = -2..2;
+#: 'atanh-normal' -- the same normal fit on z = artanh(Delta P) (Delta P lies in [-1, 1]; the transform stretches
+#:                   the ends, where a bimodal Delta P piles up), cuts tanh(mu_z + k sigma_z);
+#: 'quantile'     -- Table II's sign boundary mu, and each side cut at the quantiles of the training Delta P (of the
+#:                   1-s window means when fit gets window groups) with the normal's shares (34.1 / 13.6 / 2.3 %
+#:                   of all each side): every level gets the share Table II's normal model promises it, whatever
+#:                   the shape of Delta P, so all six levels occur; the sign decisions (Eq. 26) are the paper's.
+LEVEL_FITS = ('normal', 'atanh-normal', 'quantile')
+#: artanh needs |Delta P| < 1; Delta P = +-1 exactly (all posteriors saturated) is pulled in by this much (artanh
+#: 1 - 1e-9 = 10.7: finite, and far beyond any cut of a fit).
+_ATANH_CLIP = 1e-9
 
 #: Default grid size: 2048 nodes.  With the Silverman bandwidths of realistic training sets (h >= ~1 % of the
 #: feature range) the node spacing is < h/20, which keeps the linear-interpolation + binning error of the
@@ -83,13 +97,13 @@ def silverman_bandwidth(x) -> float:
     n = x.size
     if n < 2:
         raise ValueError(f'silverman bandwidth needs >= 2 samples, got {n}')
-    s = float(np.std(x, ddof=1))
-    q75, q25 = np.percentile(x, [75.0, 25.0])
+    s = xm.std(x, ddof=1)
+    q75, q25 = np.percentile(x, [75.0, 25.0])   # sort + linear interpolation: the same on every machine
     iqr = float(q75 - q25) / 1.349
     spread = min(s, iqr) if iqr > 0.0 else s
     if not spread > 0.0:
         raise ValueError('silverman bandwidth: data are constant (zero spread); give an explicit bandwidth')
-    return 0.9 * spread * n ** -0.2
+    return 0.9 * spread * xm.power(n, -0.2)
 
 
 def scott_bandwidth(x) -> float:
@@ -98,10 +112,10 @@ def scott_bandwidth(x) -> float:
     n = x.size
     if n < 2:
         raise ValueError(f'scott bandwidth needs >= 2 samples, got {n}')
-    s = float(np.std(x, ddof=1))
+    s = xm.std(x, ddof=1)
     if not s > 0.0:
         raise ValueError('scott bandwidth: data are constant (zero spread); give an explicit bandwidth')
-    return 1.06 * s * n ** -0.2
+    return 1.06 * s * xm.power(n, -0.2)
 
 
 _BANDWIDTH_RULES = {'silverman': silverman_bandwidth, 'scott': scott_bandwidth}
@@ -133,6 +147,9 @@ def binned_kde_on_grid(samples, h: float, lo: float, hi: float, n_points: int) -
     Linear binning (each sample's unit mass is split between its two neighbouring nodes, preserving its mean
     position) followed by a direct convolution with the Gaussian kernel sampled at the node spacing.  Error vs
     the exact KDE is O((dx/h)^2) of the peak.  All ``samples`` must lie in [lo, hi].
+
+    Reproducible on every machine (:mod:`.exactmath`): the binning adds the weights in sample order
+    (``np.bincount``), the kernel is a correctly rounded exp and the convolution adds the taps in a fixed order.
     """
     s = np.asarray(samples, dtype=float).ravel()
     n_points = int(n_points)
@@ -144,8 +161,8 @@ def binned_kde_on_grid(samples, h: float, lo: float, hi: float, n_points: int) -
               + np.bincount(idx + 1, weights=frac, minlength=n_points))
     half = int(min(n_points - 1, math.ceil(_KERNEL_CUTOFF_BANDWIDTHS * h / dx)))
     u = np.arange(-half, half + 1, dtype=float) * (dx / h)
-    kernel = np.exp(-0.5 * u * u)
-    dens = np.convolve(counts, kernel, mode='full')[half:half + n_points]
+    kernel = xm.exp(-0.5 * u * u)
+    dens = xm.convolve_same_centered(counts, kernel)
     return dens / (s.size * h * _SQRT_2PI)
 
 
@@ -177,6 +194,8 @@ class StyleRecognizer:
         Table padding beyond the pooled training range of each feature, in (largest) bandwidths; default 6.
     idle_speed_mps : float
         A window whose mean speed is below this is idle -> level 0 (Eq. 25 text); default 0.5 m/s.
+    level_fit : 'normal' | 'atanh-normal' | 'quantile'
+        How Delta P is cut into levels (``LEVEL_FITS``); default 'normal' (Table II).
 
     Learned attributes (rows = classes_ order [moderate, aggressive], columns = features)
     ------------------
@@ -189,16 +208,17 @@ class StyleRecognizer:
 
     def __init__(self, features=('throttle', 'accel'), bandwidth='silverman', priors=None,
                  grid_points=DEFAULT_GRID_POINTS, grid_pad=DEFAULT_GRID_PAD,
-                 idle_speed_mps=DEFAULT_IDLE_SPEED_MPS):
+                 idle_speed_mps=DEFAULT_IDLE_SPEED_MPS, level_fit='normal'):
         self.features = features
         self.bandwidth = bandwidth
         self.priors = priors
         self.grid_points = grid_points
         self.grid_pad = grid_pad
         self.idle_speed_mps = idle_speed_mps
+        self.level_fit = level_fit
 
     # ---------------------------------------------------------------- sklearn plumbing
-    _PARAM_NAMES = ('features', 'bandwidth', 'priors', 'grid_points', 'grid_pad', 'idle_speed_mps')
+    _PARAM_NAMES = ('features', 'bandwidth', 'priors', 'grid_points', 'grid_pad', 'idle_speed_mps', 'level_fit')
 
     def get_params(self, deep=True):
         """Constructor parameters as a dict (scikit-learn API)."""
@@ -283,11 +303,13 @@ class StyleRecognizer:
         return p
 
     # ---------------------------------------------------------------- fit
-    def fit(self, X, y):
+    def fit(self, X, y, groups=None):
         """Fit the per-class KDEs, entropy weights (Eq. 20-23) and the Delta P thresholds (Eq. 24, Table II).
 
         X : (N, J) finite floats, columns = ``features``; y : (N,) labels 1 = aggressive, 0 = moderate.
-        Each class needs >= 2 samples.  Returns self.
+        Each class needs >= 2 samples.  groups : optional (N,) integer window ids (e.g. recording and period of
+        each sample): the 'quantile' level fit then cuts the Delta P of the window MEANS (what Eq. 25 classifies)
+        instead of the samples'; the other fits ignore it.  Returns self.
         """
         feats = self._check_features()
         J = len(feats)
@@ -323,6 +345,8 @@ class StyleRecognizer:
         idle = self.idle_speed_mps
         if isinstance(idle, bool) or not isinstance(idle, Real) or not (math.isfinite(idle) and idle >= 0):
             raise ValueError(f'idle_speed_mps: got {idle!r}, expected a finite number >= 0 (m/s)')
+        if self.level_fit not in LEVEL_FITS:
+            raise ValueError(f'level_fit: got {self.level_fit!r}, expected one of {list(LEVEL_FITS)}')
         specs = self._bandwidth_spec(feats)
         priors = self._priors_from(counts.astype(float))
 
@@ -379,14 +403,26 @@ class StyleRecognizer:
         self._edges = None          # not usable for classification until the thresholds are set below
         self._build_delta_tables()
 
-        # ---- Delta P normal fit over all training samples (Eq. 24) and Table II thresholds
+        # ---- Delta P normal fit over all training samples (Eq. 24) and the level thresholds (Table II or level_fit)
         dp = self._delta_p_raw(X)
-        self.mu_ = float(np.mean(dp))
-        self.sigma_ = float(np.std(dp))
+        self.mu_ = xm.mean(dp)
+        self.sigma_ = xm.std(dp)
         if not self.sigma_ > 0.0:
             raise ValueError('fit: Delta P is constant over the training data (sigma = 0); the classes are '
                              'indistinguishable with these features/bandwidths')
-        self._set_thresholds(thresholds_table(self.mu_, self.sigma_))
+        if self.level_fit == 'quantile' and groups is not None:
+            g = np.asarray(groups)
+            if g.shape != (X.shape[0],) or not np.issubdtype(g.dtype, np.integer):
+                raise ValueError(f'fit: groups must be an integer array of shape ({X.shape[0]},), got '
+                                 f'{g.dtype} {g.shape}')
+            _, inv = np.unique(g, return_inverse=True)
+            n_g = np.bincount(inv).astype(float)
+            # window means by sequential (order-fixed) sums, as the tracker's
+            means = np.column_stack([np.bincount(inv, weights=X[:, j]) / n_g for j in range(J)])
+            dp_levels = self._delta_p_raw(means)
+        else:
+            dp_levels = dp
+        self._set_thresholds(level_thresholds(dp_levels, self.level_fit, center=self.mu_))
         return self
 
     # ---------------------------------------------------------------- derived tables
@@ -398,7 +434,7 @@ class StyleRecognizer:
         classes) there is no evidence, and the posterior is the prior.
         """
         num = dens * priors[:, None, None]
-        den = num.sum(axis=0)
+        den = num[0] + num[1]
         empty = den <= 0.0
         post = np.divide(num, den, out=np.zeros_like(num), where=~empty)
         if np.any(empty):
@@ -414,8 +450,10 @@ class StyleRecognizer:
 
     def _set_thresholds(self, thresholds):
         self.thresholds_ = np.asarray(thresholds, dtype=float)
-        # classification edges mu-2s, mu-s, mu, mu+s, mu+2s = lower bounds of levels -2, -1, 1, 2, 3
+        # classification edges (normal fit: mu-2s, mu-s, mu, mu+s, mu+2s) = lower bounds of levels -2, -1, 1, 2, 3
         self._edges = np.ascontiguousarray(self.thresholds_[1:, 0])
+        #: Delta P above this is aggressive (S > 0): mu for the normal fit (Table II), the median for 'quantile'
+        self.level_center_ = float(self._edges[2])
 
     def _restore(self, *, features, priors, n_samples, bandwidth, grid_lo, grid_hi, grids, weights, entropy,
                  mu, sigma, thresholds):
@@ -506,9 +544,10 @@ class StyleRecognizer:
         return int(lv) if lv.ndim == 0 else lv
 
     def predict(self, X):
-        """Label per sample: 1 (aggressive) iff the level is positive, i.e. Delta P > mu (Table II / Eq. 26)."""
+        """Label per sample: 1 (aggressive) iff the level is positive, i.e. Delta P > level_center_ (mu with the
+        paper's normal fit, Table II / Eq. 26)."""
         dp = self.delta_p(X)
-        return (dp > self.mu_).astype(np.int64)
+        return (dp > self.level_center_).astype(np.int64)
 
     def accuracy_per_class(self, X, y):
         """Eq. 26: lambda_c = correctly recognised samples of class c / all samples of class c.
@@ -634,10 +673,11 @@ def error_entropy(post, prior: float) -> float:
     n = e.size
     if n < 2:
         raise ValueError(f'error_entropy needs >= 2 samples, got {n}')
-    total = e.sum()
+    total = xm.fsum(e.tolist())
     if not total > 0.0:
         return 1.0
-    return float(entr(e / total).sum() / math.log(n))
+    p = e[e > 0.0] / total                       # 0 ln 0 = 0
+    return -xm.fsum((p * xm.log(p)).tolist()) / xm.log_scalar(n)
 
 
 def entropy_weights(entropy) -> np.ndarray:
@@ -652,7 +692,7 @@ def entropy_weights(entropy) -> np.ndarray:
     if J == 1:
         return np.ones((M, 1))
     d = np.maximum(0.0, 1.0 - H)
-    tot = d.sum(axis=1, keepdims=True)
+    tot = xm.row_sums(d)[:, None]
     w = np.where(tot > 0.0, (1.0 - np.divide(d, tot, out=np.zeros_like(d), where=tot > 0.0)) / (J - 1), 1.0 / J)
     return w
 
@@ -660,4 +700,40 @@ def entropy_weights(entropy) -> np.ndarray:
 def thresholds_table(mu: float, sigma: float) -> np.ndarray:
     """Table II: (lower, upper] of Delta P for LEVELS (-3..3 without 0), cut at mu + k sigma, k = -3..3 (Eq. 24)."""
     cuts = mu + np.arange(-3, 4, dtype=float) * sigma   # mu-3s, mu-2s, mu-s, mu, mu+s, mu+2s, mu+3s
+    return np.stack([cuts[:-1], cuts[1:]], axis=1)
+
+
+def level_thresholds(dp, level_fit='normal', center=None) -> np.ndarray:
+    """(lower, upper] of Delta P for LEVELS from training Delta P values ``dp`` (see ``LEVEL_FITS``).
+
+    'normal' is :func:`thresholds_table` of the normal fit of ``dp`` (Table II).  'quantile' keeps Table II's
+    sign boundary ``center`` (mu of the samples' normal fit; default the mean of ``dp``), so it recognises the
+    same sign as the paper's fit, and cuts each side at the quantiles of that side's ``dp`` with the normal's
+    shares: on the aggressive side 1 / 2 / 3 take 68.3 / 27.2 / 4.6 % (= 34.1 / 13.6 / 2.3 % over 50 %), the
+    same on the moderate side.  The outermost intervals are nominal (the outer levels take everything beyond
+    them): mu +- 3 sigma for the normal fits, the range of ``dp`` for 'quantile'.  Deterministic on every machine
+    (exactly rounded sums, correctly rounded artanh/tanh/erfc, sort).
+    """
+    dp = np.asarray(dp, dtype=float).ravel()
+    if level_fit == 'normal':
+        return thresholds_table(xm.mean(dp), xm.std(dp))
+    if level_fit == 'atanh-normal':
+        z = xm.atanh(np.clip(dp, -1.0 + _ATANH_CLIP, 1.0 - _ATANH_CLIP))
+        mu, sd = xm.mean(z), xm.std(z)
+        if not sd > 0.0:
+            raise ValueError('fit: artanh(Delta P) is constant over the training data')
+        cuts = xm.tanh(mu + np.arange(-3, 4, dtype=float) * sd)
+    elif level_fit == 'quantile':
+        c = xm.mean(dp) if center is None else float(center)
+        lo, hi = np.sort(dp[dp <= c]), np.sort(dp[dp > c])
+        if lo.size < 3 or hi.size < 3:
+            raise ValueError(f'fit: quantile level fit needs >= 3 training values each side of {c:.4g}, got '
+                             f"{lo.size} / {hi.size}; use level_fit 'normal'")
+        p2, p1 = (2.0 * xm.normal_cdf(k) for k in (-2, -1))      # 4.55 %, 31.7 %: the outer shares of a side
+        cuts = np.array([lo[0], *np.quantile(lo, [p2, p1]), c, *np.quantile(hi, [1.0 - p1, 1.0 - p2]), hi[-1]])
+    else:
+        raise ValueError(f'level_fit: got {level_fit!r}, expected one of {list(LEVEL_FITS)}')
+    if not np.all(np.diff(cuts) > 0.0):
+        raise ValueError(f'fit: Delta P level cuts ({level_fit}) are not increasing: {cuts.tolist()}; the training '
+                         f"Delta P has too few distinct values (fully separated classes?); use level_fit 'normal'")
     return np.stack([cuts[:-1], cuts[1:]], axis=1)

@@ -1,4 +1,4 @@
-"""The recogniser's numbers in the README are generated, never typed: they equal the results files, which equal the
+"""The recogniser's numbers in the docs (docs/recognizer.md) are generated, never typed: they equal the results files, which equal the
 commands' output (hev-style-eval --markdown, hev-style-loco --json/--markdown) on the shipped model and drivers."""
 import json
 from pathlib import Path
@@ -10,7 +10,7 @@ from hev_style_recognizer.defaults import DEFAULT_LEVEL_FIT
 from hev_experiments.style_tools import BUS_CYCLES, eval_main, format_loco, format_model_line
 
 ROOT = Path(__file__).resolve().parents[2]
-README = (ROOT / 'README.md').read_text()
+README = (ROOT / 'docs' / 'recognizer.md').read_text()      # the recogniser's page of the docs
 RESULTS = ROOT / 'results'
 EVAL_MD = RESULTS / 'style_eval.md'
 LOCO_MD = RESULTS / 'style_loco.md'
@@ -20,7 +20,7 @@ LOCO_JSON = RESULTS / 'style_loco.json'
 def test_readme_includes_the_generated_tables_verbatim():
     for path in (EVAL_MD, LOCO_MD):
         text = path.read_text()
-        assert text in README, f'README differs from {path.relative_to(ROOT)}; paste the file (generated) into it'
+        assert text in README, f'docs/recognizer.md differs from {path.relative_to(ROOT)}; paste the file (generated) into it'
 
 
 def test_loco_table_is_the_loco_results_and_the_default_level_fit_is_the_best():

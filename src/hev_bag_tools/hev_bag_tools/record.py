@@ -65,7 +65,7 @@ DRAIN_QUIET_S = 0.5
 #: --drain-quiet-matched 0.5.)
 DRAIN_QUIET_MATCHED_S = 3.5
 #: upper bound of the drain (a publisher that never stops, e.g. Ctrl-C while a graph keeps running). 10 s: a
-#: backlog of 5000 samples per topic (Fast DDS's reader limit, README) x 10 topics at ~30 us each is 1.5 s of CPU;
+#: backlog of 5000 samples per topic (Fast DDS's reader limit, docs/modelling.md) x 10 topics at ~30 us each is 1.5 s of CPU;
 #: ros2 launch escalates to SIGTERM after 5 s, which ends the drain and still finishes the bag.
 DEFAULT_DRAIN_TIMEOUT_S = 10.0
 #: a kind of problem is logged the first time, then at most this often (with its count)

@@ -17,7 +17,7 @@ Inputs (both tools, any mix):
   style_recognizer node receives (pedal of stamp k as carried by Joy, float32, with the acceleration and speed
   of stamp k); deterministic (the driver's own seed; ``--seeds N`` adds replicas with seeds + r * SEED_STRIDE).
 
-``hev-style-loco``: leave-one-cycle-out evaluation over the bus cycles for every level fit (the README's table).
+``hev-style-loco``: leave-one-cycle-out evaluation over the bus cycles for every level fit (docs/recognizer.md's table).
 
 Regenerate the shipped default model bit-identically (test/recognizer/test_style_tools.py checks this)::
 
@@ -33,7 +33,7 @@ seconds are mostly those that straddle a gas/brake switch (their 1-s means look 
 seconds with only 0.1-0.4 m/s^2 of acceleration (the entropy weights give accel ~0.8 of the vote).  ``log_pedal_rate``
 (pedal activity and jerk are established aggressiveness indicators, e.g. Murphey et al., "Driver's style
 classification using jerk analysis", IEEE CIVVS 2009) lifts it above the target (the current figures are
-generated: README "The driving-style recogniser", ``hev-style-eval --markdown``).  The paper's pair stays
+generated: docs/recognizer.md, ``hev-style-eval --markdown``).  The paper's pair stays
 available: ``--features throttle,accel``.
 
 Errors in the inputs (missing file, corrupt bag, unknown driver, bad label suffix, bad CSV) print one line
@@ -412,7 +412,7 @@ def format_model_line(model, name='style_model.json') -> str:
 
 
 def format_eval_markdown(result, model, lambda_style) -> str:
-    """The README's recogniser table: per held-out source the scored seconds, Eq. 26 accuracy and the level counts;
+    """The recogniser table of docs/recognizer.md: per held-out source the scored seconds, Eq. 26 accuracy and the level counts;
     the model's weights, mu, sigma and level cuts; the equivalence-factor offsets lambda*S the levels reach."""
     pc = lambda v: '–' if v is None else f'{100 * v:.1f} %'
     lv_nz = [lv for lv in HIST_LEVELS]
@@ -445,7 +445,7 @@ def _eval(argv):
                    help="idle threshold [m/s] (default: the model's)")
     p.add_argument('--json', default=None, help='write the results as JSON here')
     p.add_argument('--png', default=None, help='write a Fig.-11-style PNG here')
-    p.add_argument('--markdown', default=None, help="write the README's recogniser table (markdown) here")
+    p.add_argument('--markdown', default=None, help="write the recogniser table of docs/recognizer.md (markdown) here")
     a = p.parse_args(argv)
     model_path = a.model if a.model else os.fspath(default_model_path())
     model = model_io.load(model_path)
@@ -586,7 +586,7 @@ def format_loco(result) -> str:
 def _loco(argv):
     p = argparse.ArgumentParser(prog='hev-style-loco', description=(
         'Leave-one-cycle-out evaluation of the style recogniser: train on all cycles but one, score the held-out '
-        'drivers on the left-out one, for every level fit; writes JSON and a markdown table (the README\'s).'))
+        'drivers on the left-out one, for every level fit; writes JSON and a markdown table (docs/recognizer.md).'))
     p.add_argument('--cycle', action='append', default=None, metavar='CYCLE',
                    help=f"cycles (repeatable; default the shipped bus cycles {', '.join(BUS_CYCLES)})")
     p.add_argument('--seeds', type=_positive_int, default=2, help='replicas per driver and cycle (default 2)')

@@ -10,9 +10,9 @@ PARAMS_FILE = 'style_recognizer.yaml'
 
 #: Features of the shipped model: the paper's throttle and acceleration (Sec. III) plus ``log_pedal_rate`` (our
 #: extension, see :mod:`.tracker`): with throttle,accel alone the held-out aggressive accuracy stays short of the
-#: 85 % we aim for (the generated figures: README "The driving-style recogniser").
+#: 85 % we aim for (the generated figures: docs/recognizer.md).
 DEFAULT_FEATURES = ('throttle', 'accel', 'log_pedal_rate')
-#: Level cuts of the shipped model (``estimator.LEVEL_FITS``): chosen by held-out accuracy, see README
+#: Level cuts of the shipped model (``estimator.LEVEL_FITS``): chosen by held-out accuracy, see docs/recognizer.md
 #: "The driving-style recogniser" (``hev-style-loco`` compares them).
 DEFAULT_LEVEL_FIT = 'quantile'
 

@@ -4,7 +4,8 @@
 /**:
   ros__parameters:
     # Equivalence factor (Eq. 27-30)
-    strategy: ecms            # ecms | aecms_soc (Eq. 29) | aecms_style (Eq. 30) | aecms_style_soc (ours: both)
+    strategy: ecms            # ecms | aecms_soc (Eq. 29) | aecms_style (Eq. 30) | aecms_style_soc (ours: both) | a plug-in
+                              # (any name registered in hev_ecms_controller.strategies: hev-run --help)
     s0: 0.0                   # <= 0: derived from the vehicle maps, s0 = 1/(eta_e,best * eta_m,gen,mean)
                               # (constant part of Eq. 29); the paper uses 2.5 (Table III) / 2.6 (Tables IV-V)
     lambda_style: 0.15        # Eq. 30; paper: 0.05/0.10/0.15 tried, 0.15 best (Tables IV-V)

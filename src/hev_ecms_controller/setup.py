@@ -45,5 +45,12 @@ setup(
         'console_scripts': [
             'ecms_controller = hev_ecms_controller.node:main',
         ],
+        # the built-in strategies, registered like any plug-in (hev_ecms_controller/registry.py)
+        'hev_ecms_controller.strategies': [
+            'ecms = hev_ecms_controller.strategies:ConstantEF',
+            'aecms_soc = hev_ecms_controller.strategies:SocFeedbackEF',
+            'aecms_style = hev_ecms_controller.strategies:StyleEF',
+            'aecms_style_soc = hev_ecms_controller.strategies:StyleSocEF',
+        ],
     },
 )

@@ -49,7 +49,7 @@ def test_style_soc_extension_and_clamp():
 
 
 def test_unknown_strategy_and_bad_numbers():
-    with pytest.raises(ValueError, match='unknown EF strategy'):
+    with pytest.raises(ValueError, match='unknown strategy'):
         make_strategy('ecms2', 2.6)
     with pytest.raises(ValueError):
         make_strategy('ecms', math.nan)

@@ -11,7 +11,7 @@ except ImportError:  # pragma: no cover - hev_powertrain not installed
             self.file, self.key, self.got, self.expected = str(file), str(key), got, str(expected)
             super().__init__(f"{self.file}: key '{self.key}': got {got!r}, expected {self.expected}")
 
-from .strategies import STRATEGIES
+from .registry import check_strategy
 
 
 class EcmsConfigError(ConfigError):
@@ -37,7 +37,7 @@ _RANGES = {
 @dataclasses.dataclass(frozen=True)
 class EcmsParams:
     # --- equivalence factor ---------------------------------------------------------------------------
-    strategy: str = 'ecms'            # one of STRATEGIES
+    strategy: str = 'ecms'            # a registered strategy (registry.available_strategies())
     s0: float = 0.0                   # <= 0: derive from the model (strategies.derive_s0, Eq. 29 constant
                                       # part); paper: 2.5 (Table III), 2.6 (Tables IV–V)
     lambda_style: float = 0.15        # Eq. 30; paper tried 0.05/0.10/0.15, 0.15 best (Tables IV–V)
@@ -101,8 +101,9 @@ class EcmsParams:
         for f in dataclasses.fields(self):
             val = getattr(self, f.name)
             if f.name == 'strategy':
-                if val not in STRATEGIES:
-                    err(f.name, val, 'one of ' + ', '.join(STRATEGIES))
+                problem = check_strategy(val)          # any registered strategy (registry.py)
+                if problem:
+                    err(f.name, val, problem)
                 continue
             if f.name == 'style_regen':
                 if val not in ('auto', 'on', 'off'):

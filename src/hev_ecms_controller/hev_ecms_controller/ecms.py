@@ -53,6 +53,7 @@ from . import modes
 from .config import EcmsParams
 from .regen import regen_delta, regen_split
 from .safety import InputGuard
+from .registry import rule_traction
 from .strategies import derive_s0, make_strategy
 
 _INF = math.inf
@@ -194,9 +195,9 @@ class EcmsController:
             self.s0, self.s0_info = derive_s0(vehicle, self.q_lhv)
             self.s0_info['source'] = 'derived (Eq. 29 constant part)'
         self.strategy = make_strategy(p.strategy, self.s0, p.lambda_style, p.k_soc, p.soc_ref,
-                                      p.ef_min, p.ef_max)
-        self.style_regen = (p.strategy in ('aecms_style', 'aecms_style_soc')) if p.style_regen == 'auto' \
-            else (p.style_regen == 'on')
+                                      p.ef_min, p.ef_max, vehicle, p.dt, self.q_lhv)
+        self.style_regen = self.strategy.style_regen if p.style_regen == 'auto' else (p.style_regen == 'on')
+        self._split_rule = getattr(self.strategy, 'split', None)     # a plug-in's own split (registry.py)
         self._launch_relief = bool(p.launch_below_soc_min)
         self._start_rate = p.start_penalty_g / max(p.min_on_time_s, p.dt)   # g/s
         self._min_on_steps = int(math.ceil(p.min_on_time_s / p.dt - 1e-9))
@@ -215,6 +216,7 @@ class EcmsController:
         self.level = 0.0
         self.engine_starts = 0
         self.engine_stops = 0
+        self.strategy.reset()
 
     def set_style_level(self, level):
         """Record the latest driving-style level S (Eq. 24/25). Invalid levels are rejected (held)."""
@@ -332,6 +334,8 @@ class EcmsController:
         ef = self.strategy.ef(soc, self.level)
         if t_brk > 0.0:
             r = self._brake(t_brk, n, g, soc, ef)
+        elif self._split_rule is not None:
+            r = rule_traction(self, t_dem, n, v, soc, ef)
         else:
             r = self._traction(t_dem, n, soc, ef)
         t_e, t_m, t_fr, on, fuel, p_el, cost, infeasible, delta = r

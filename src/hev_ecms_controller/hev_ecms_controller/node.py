@@ -141,7 +141,7 @@ class EcmsControllerNode(HevNode):
         self.style_degraded = False         # True while the recogniser is silent or gone (level treated as 0)
         self.degradations = 0               # how many times it degraded (each logged once)
         self._last_estimate_wall = None
-        self._uses_style = 'style' in self.params.strategy
+        self._uses_style = self.core.strategy.uses_style
 
         self.pub_cmd = self.contract_publisher(T.TORQUE_CMD)
         self.pub_ef = self.contract_publisher(T.EQUIVALENCE_FACTOR)

@@ -1,6 +1,7 @@
 """Equivalence-factor (EF) strategies for the ECMS cost (Eq. 27) and the default s0 (Eq. 29).
 
-Selected by a parameter string (``make_strategy``):
+The four built-in strategies, registered by name in the entry-point group ``hev_ecms_controller.strategies``
+(this package's setup.py) exactly like a plug-in (:mod:`.registry`, docs/add_strategy.md):
 
 ``ecms``             constant EF s = s0 (standard ECMS; the paper uses s = 2.5 in Table III, s0 = 2.6 in
                      Tables IV–V).
@@ -21,13 +22,20 @@ import math
 
 import numpy as np
 
-STRATEGIES = ('ecms', 'aecms_soc', 'aecms_style', 'aecms_style_soc')
+from .registry import BUILTIN, Strategy, StrategyContext
+
+#: the built-in strategy names (every registered name: registry.available_strategies())
+STRATEGIES = BUILTIN
 
 
-class EfStrategy:
+class EfStrategy(Strategy):
     """Base: s = s0 + lam·S + k·(soc_ref − soc), clamped to [ef_min, ef_max]."""
 
     name = 'base'
+
+    @classmethod
+    def from_context(cls, ctx):
+        return cls(ctx.s0, ctx.lambda_style, ctx.k_soc, ctx.soc_ref, ctx.ef_min, ctx.ef_max)
 
     def __init__(self, s0, lam=0.0, k=0.0, soc_ref=0.6, ef_min=0.5, ef_max=6.0):
         for key, val in (('s0', s0), ('lam', lam), ('k', k), ('soc_ref', soc_ref),
@@ -64,6 +72,11 @@ class ConstantEF(EfStrategy):
     """``ecms``: s = s0."""
 
     name = 'ecms'
+    summary = 'ECMS, constant equivalence factor s = s0 (Eq. 27-28; the paper: s = 2.5 / 2.6)'
+
+    @classmethod
+    def from_context(cls, ctx):
+        return cls(ctx.s0, ctx.ef_min, ctx.ef_max)
 
     def __init__(self, s0, ef_min=0.5, ef_max=6.0):
         super().__init__(s0, 0.0, 0.0, 0.6, ef_min, ef_max)
@@ -73,6 +86,11 @@ class SocFeedbackEF(EfStrategy):
     """``aecms_soc`` (Eq. 29): s = s0 + k·(SoC_ref − SoC)."""
 
     name = 'aecms_soc'
+    summary = 'adaptive ECMS, SoC feedback s = s0 + k (SoC_ref - SoC) (Eq. 29)'
+
+    @classmethod
+    def from_context(cls, ctx):
+        return cls(ctx.s0, ctx.k_soc, ctx.soc_ref, ctx.ef_min, ctx.ef_max)
 
     def __init__(self, s0, k, soc_ref=0.6, ef_min=0.5, ef_max=6.0):
         super().__init__(s0, 0.0, k, soc_ref, ef_min, ef_max)
@@ -82,6 +100,13 @@ class StyleEF(EfStrategy):
     """``aecms_style`` (Eq. 30): s = s0 + λ·S."""
 
     name = 'aecms_style'
+    summary = 'AECMS-style, s = s0 + lambda S of the recognised driving style (Eq. 30) + the Eq. 31 braking rule'
+    uses_style = True
+    style_regen = True
+
+    @classmethod
+    def from_context(cls, ctx):
+        return cls(ctx.s0, ctx.lambda_style, ctx.ef_min, ctx.ef_max)
 
     def __init__(self, s0, lam, ef_min=0.5, ef_max=6.0):
         super().__init__(s0, lam, 0.0, 0.6, ef_min, ef_max)
@@ -91,19 +116,17 @@ class StyleSocEF(EfStrategy):
     """``aecms_style_soc`` (our extension, not in the paper): s = s0 + λ·S + k·(SoC_ref − SoC)."""
 
     name = 'aecms_style_soc'
+    summary = 'AECMS-style + SoC feedback, s = s0 + lambda S + k (SoC_ref - SoC) (our extension) + Eq. 31'
+    uses_style = True
+    style_regen = True
 
 
-def make_strategy(name, s0, lam=0.15, k=2.0, soc_ref=0.6, ef_min=0.5, ef_max=6.0):
-    """Build the EF strategy called ``name`` (one of STRATEGIES)."""
-    if name == 'ecms':
-        return ConstantEF(s0, ef_min, ef_max)
-    if name == 'aecms_soc':
-        return SocFeedbackEF(s0, k, soc_ref, ef_min, ef_max)
-    if name == 'aecms_style':
-        return StyleEF(s0, lam, ef_min, ef_max)
-    if name == 'aecms_style_soc':
-        return StyleSocEF(s0, lam, k, soc_ref, ef_min, ef_max)
-    raise ValueError(f'unknown EF strategy {name!r}, expected one of {", ".join(STRATEGIES)}')
+def make_strategy(name, s0, lam=0.15, k=2.0, soc_ref=0.6, ef_min=0.5, ef_max=6.0, vehicle=None, dt=0.02,
+                  q_lhv_j_per_g=42700.0):
+    """Build the registered strategy called ``name`` (a built-in or a plug-in, :mod:`.registry`);
+    :class:`registry.StrategyError` (a ValueError) if the name is unknown or the numbers are invalid."""
+    from .registry import make_strategy as build
+    return build(name, StrategyContext(s0, lam, k, soc_ref, ef_min, ef_max, dt, vehicle, q_lhv_j_per_g))
 
 
 def engine_best_efficiency(engine, q_lhv_j_per_g, n_points=53):

@@ -19,15 +19,23 @@ from pathlib import Path
 
 from .offline import RunSpec
 
-STRATEGIES = ('ecms', 'aecms_soc', 'aecms_style', 'aecms_style_soc')
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults shown, and the epilog (the strategy list) kept as written."""
+
+
+def strategies_epilog() -> str:
+    """The registered strategies for --help (built-ins and installed plug-ins, hev_ecms_controller.registry)."""
+    from hev_ecms_controller.registry import GROUP, describe_strategies
+    return f'strategies (entry-point group {GROUP}; see docs/add_strategy.md):\n{describe_strategies()}'
 
 
 def _parser():
+    from hev_ecms_controller.registry import available_strategies
     p = argparse.ArgumentParser(prog='hev-run', description=__doc__.split('\n\n')[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                                formatter_class=_HelpFormatter, epilog=strategies_epilog())
     p.add_argument('--driver', '-d', action='append', help='driver(s) from config/drivers.yaml [moderate-3]')
-    p.add_argument('--strategy', '-s', action='append', choices=STRATEGIES,
-                   help='strategy(ies) [ecms, aecms_style]')
+    p.add_argument('--strategy', '-s', action='append', choices=available_strategies(), metavar='STRATEGY',
+                   help='strategy(ies), any registered name (listed below) [ecms, aecms_style]')
     p.add_argument('--lambda', dest='lambda_style', type=float, default=0.15, help='Eq. 30 gain')
     p.add_argument('--s0', type=float, default=0.0, help='EF s0; <= 0 = derived from the maps')
     p.add_argument('--cycle', default='ccbc', help='cycle name or CSV path')

@@ -201,10 +201,22 @@ def load_sweep_config(path=None) -> SweepConfig:
     return c
 
 
+def plugin_tokens() -> tuple:
+    """Strategy tokens beyond STRATEGY_TOKENS: every other registered strategy (plug-ins, hev_ecms_controller.registry)
+    is a token of its own name."""
+    from hev_ecms_controller.registry import available_strategies
+    return tuple(n for n in available_strategies() if n not in STRATEGY_TOKENS)
+
+
 def validate_config(c: SweepConfig, where='command line'):
-    bad = [s for s in c.strategies if s not in STRATEGY_TOKENS]
+    bad = [s for s in c.strategies if s not in STRATEGY_TOKENS + plugin_tokens()]
     if bad:
-        raise SweepConfigError(where, 'strategies', bad, 'tokens from ' + ', '.join(STRATEGY_TOKENS))
+        raise SweepConfigError(where, 'strategies', bad, 'tokens from ' + ', '.join(STRATEGY_TOKENS + plugin_tokens()))
+    from hev_ecms_controller.registry import check_strategy
+    for tok in c.strategies:                   # a registered plug-in that cannot be loaded: say so now
+        problem = check_strategy(tok) if tok in plugin_tokens() else None
+        if problem:
+            raise SweepConfigError(where, 'strategies', tok, problem)
     if not c.drivers:
         raise SweepConfigError(where, 'drivers', list(c.drivers), 'at least one driver')
     if len(set(c.drivers)) != len(c.drivers):
@@ -253,6 +265,12 @@ def build_variants(cfg: SweepConfig) -> list[Variant]:
             lam = cfg.style_soc_lambda
             out.append(Variant(f'aecms_style_soc_l{lam_key(lam)}', 'aecms_style_soc', 0.0, lam,
                                f'AECMS-style+SoC λ={lam:g}'))
+    from hev_ecms_controller.registry import uses_style
+    for tok in (t for t in cfg.strategies if t not in STRATEGY_TOKENS):      # plug-ins, in the order given
+        if uses_style(tok):                    # a style-using plug-in: at every lambda, like aecms_style
+            out += [Variant(f'{tok}_l{lam_key(lam)}', tok, 0.0, lam, f'{tok} λ={lam:g}') for lam in sorted(set(cfg.lambdas))]
+        else:
+            out.append(Variant(tok, tok, 0.0, 0.0, tok))
     return out
 
 
@@ -1012,6 +1030,13 @@ def check_style_near_dp(gaps, drivers, style, limit=3.0):
     return out
 
 
+def _delta1_plugins(variants) -> tuple:
+    """Plug-in strategies without the style braking overload (δ = 1, like ECMS): the DP bounds them too."""
+    from hev_ecms_controller.registry import strategy_info
+    return tuple(v.strategy for v in variants if v.strategy not in STRATEGY_TOKENS
+                 and not strategy_info(v.strategy)['style_regen'])
+
+
 def check_dp_lower_bound(gaps, drivers, names, tol_pct=0.05):
     """Self-check of the DP: a strategy with the same regeneration rule (delta = 1: ECMS, AECMS-SoC, the hindsight
     ECMS) on the same trajectory cannot burn less than the DP at its own final SoC (gap (b) >= 0, up to the
@@ -1612,11 +1637,13 @@ def _strip(obj):
 
 # ================================================================================================== main
 def _parser():
+    from .run import _HelpFormatter, strategies_epilog
     p = argparse.ArgumentParser(prog='hev-sweep', description=__doc__.split('\n\n')[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                                formatter_class=_HelpFormatter, epilog=strategies_epilog())
     p.add_argument('--config', default=None, help='sweep YAML [config/sweep.yaml]')
     p.add_argument('--drivers', default=None, help='comma-separated drivers [config]')
-    p.add_argument('--strategies', default=None, help='comma-separated of ' + ', '.join(STRATEGY_TOKENS) + ' [config]')
+    p.add_argument('--strategies', default=None, help='comma-separated of ' + ', '.join(STRATEGY_TOKENS)
+                   + ' or any registered strategy (listed below) [config]')
     p.add_argument('--lambdas', default=None, help='comma-separated Eq. 30 gains for aecms_style [config]')
     p.add_argument('--no-dp', action='store_true', help='skip the DP optimum')
     p.add_argument('--no-hindsight', action='store_true', help='skip the hindsight-best constant EF')
@@ -1771,7 +1798,8 @@ def _run_sweep(cfg: SweepConfig, out: Path, jobs: int, figures: bool, progress: 
             checks.append(check_calibration(metrics, drivers, groups, v))
     if dp:
         checks.append(check_dp_lower_bound(gaps, drivers, [v.key for v in variants if v.strategy in
-                                                           ('ecms', 'aecms_soc')] + ['hindsight_ecms']))
+                                                           ('ecms', 'aecms_soc') + _delta1_plugins(variants)]
+                                           + ['hindsight_ecms']))
     if style_key and dp:
         checks.append(check_style_near_dp(gaps, drivers, style_key))
     soc_v = next((v.key for v in variants if v.strategy == 'aecms_style_soc'), None)

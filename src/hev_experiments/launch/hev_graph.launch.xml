@@ -3,7 +3,7 @@
      Declarative on purpose: every executable and parameters file named here is checked by test/experiments. -->
 <launch>
   <arg name="driver" default="moderate-3" description="driver name from config/drivers.yaml, or 'bag'"/>
-  <arg name="strategy" default="aecms_style" description="ecms | aecms_soc | aecms_style | aecms_style_soc"/>
+  <arg name="strategy" default="aecms_style" description="a registered strategy: ecms | aecms_soc | aecms_style | aecms_style_soc or an installed plug-in (hev-run --help lists them)"/>
   <arg name="lambda_style" default="0.15" description="Eq. 30 gain"/>
   <arg name="time_mode" default="lockstep" description="lockstep | realtime"/>
   <arg name="bag" default="hev_run" description="output bag directory of the recorder"/>

@@ -7,6 +7,8 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3.12 || command -v p
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 PKGS   := $(sort $(wildcard src/*/setup.py))
+# example plug-in packages (examples/*: e.g. the hev_thermostat strategy), installed editable after the core ones
+EXAMPLES := $(sort $(wildcard examples/*/setup.py))
 STAMP  := $(VENV)/.installed
 
 .PHONY: venv demo test bench sweep clean
@@ -15,11 +17,11 @@ venv: $(STAMP)
 
 # pip 26 installs our ament_python packages editable through PEP 660 (console scripts in .venv/bin); older pips
 # fall back to `setup.py develop`, which honours setup.cfg's script_dir=$$base/lib/<pkg> (the colcon layout).
-$(STAMP): requirements.txt build-constraints.txt $(PKGS)
+$(STAMP): requirements.txt build-constraints.txt $(PKGS) $(EXAMPLES)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q pip==26.3
 	$(PY) -m pip install -q -r requirements.txt
-	@for p in $(dir $(PKGS)); do \
+	@for p in $(dir $(PKGS) $(EXAMPLES)); do \
 	  echo "pip install -e $$p"; \
 	  $(PY) -m pip install -q --no-deps --build-constraint build-constraints.txt -e $$p || exit 1; \
 	done

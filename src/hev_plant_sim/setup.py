@@ -44,6 +44,7 @@ setup(
     entry_points={
         'console_scripts': [
             'plant_sim = hev_plant_sim.node:main',
+            'hev-cycle = hev_plant_sim.cycle_tool:main',
         ],
     },
 )

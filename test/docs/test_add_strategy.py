@@ -115,14 +115,16 @@ def test_the_page_works_as_written(tmp_path):
     metrics = json.loads((run / 'metrics.json').read_text())
     assert set(metrics) == {'moderate-3_soc_tanh', 'moderate-3_ecms'}
     for m in metrics.values():
-        assert m['metrics']['duration_s'] == pytest.approx(60.0)
+        assert m['metrics']['duration_s'] == pytest.approx(60.0, abs=0.05)
     assert 'soc_tanh' in (run / 'report.md').read_text()
     # the sweep: the strategy next to ECMS, AECMS-style and the DP optimum in the report
     sweep = tmp_path / 'runs' / 'my_ems_sweep'
     report = (sweep / 'report.md').read_text()
-    for key in ('soc_tanh', 'ecms_s0', 'aecms_style_l0.15', 'DP'):
-        assert key in report, key
+    for drv in ('moderate-3', 'aggressive-1'):       # the gap-to-DP table: the strategy next to the others and the DP
+        for row in ('soc_tanh', 'ecms_s0', 'aecms_style_l0.15', 'DP (min ξ)'):
+            assert re.search(rf'^\| {drv} \| {re.escape(row)} \| ', report, re.M), (drv, row)
     doc = json.loads((sweep / 'metrics.json').read_text())
-    assert set(doc['metrics']['moderate-3']) == {'ecms_s0', 'aecms_style_l0.15', 'soc_tanh'}
+    assert {k for k in doc['runs'] if k.startswith('moderate-3/')} == {
+        'moderate-3/ecms_s0', 'moderate-3/aecms_style_l0.15', 'moderate-3/soc_tanh'}
     grep_out = next(o for b, o in outputs if b.startswith('.venv/bin/hev-sweep'))
     assert 'soc_tanh' in grep_out

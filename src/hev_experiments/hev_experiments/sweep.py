@@ -95,6 +95,7 @@ class SweepConfig:
     hs_tol: float = 2e-3
     hs_max_runs: int = 7
     t_end: float = -1.0
+    vehicle: str = ''          # vehicle YAML; '' = config/vehicles/city_bus_18t.yaml
     source: str = '<defaults>'
 
 
@@ -105,7 +106,7 @@ def _num(file, key, v, lo, hi):
 
 
 _SWEEP_KEYS = {'cycle', 'drivers', 'strategies', 'ecms_fixed_s', 'lambdas', 'style_soc_lambda', 'soc0', 'dp',
-               'hindsight'}
+               'hindsight', 'vehicle'}
 _DP_KEYS = {'enabled', 'delta', 'boundary_line', 'demand_source', 'equal_soc', 'frontier_max_gap',
             'frontier_max_bracket', 'max_solves', 'lambda_max_ef'}
 _HS_KEYS = {'enabled', 's_lo', 's_hi', 'soc_target', 'tol', 'max_runs'}
@@ -144,6 +145,10 @@ def load_sweep_config(path=None) -> SweepConfig:
     kw = {'source': str(path)}
     if 'cycle' in d:
         kw['cycle'] = str(d['cycle'])
+    if 'vehicle' in d:
+        if not isinstance(d['vehicle'], str):
+            raise SweepConfigError(path, 'sweep.vehicle', d['vehicle'], "a vehicle YAML path ('' = the default)")
+        kw['vehicle'] = _vehicle_path(d['vehicle'], path.parent)
     for key in ('drivers', 'strategies', 'lambdas'):
         if key in d:
             if not isinstance(d[key], list) or not d[key]:
@@ -208,6 +213,18 @@ def plugin_tokens() -> tuple:
     return tuple(n for n in available_strategies() if n not in STRATEGY_TOKENS)
 
 
+def _vehicle_path(v: str, base: Path) -> str:
+    """An absolute vehicle path (relative to ``base``; a bare name = config/vehicles/<name>.yaml): the sweep switches
+    to a configuration snapshot, so a relative path must not change meaning."""
+    if not v:
+        return ''
+    if '/' not in v and not v.endswith('.yaml'):
+        from hev_powertrain.paths import config_path
+        return str(config_path(f'vehicles/{v}.yaml'))
+    p = Path(v)
+    return str((p if p.is_absolute() else base / p).resolve())
+
+
 def validate_config(c: SweepConfig, where='command line'):
     bad = [s for s in c.strategies if s not in STRATEGY_TOKENS + plugin_tokens()]
     if bad:
@@ -237,7 +254,7 @@ class Variant:
     def spec(self, driver, cfg: SweepConfig):
         from .offline import RunSpec
         return RunSpec(driver=driver, strategy=self.strategy, lambda_style=self.lambda_style, s0=self.s0,
-                       cycle=cfg.cycle, t_end=cfg.t_end, soc0=cfg.soc0)
+                       cycle=cfg.cycle, t_end=cfg.t_end, soc0=cfg.soc0, vehicle_config=cfg.vehicle)
 
 
 def lam_key(lam):
@@ -826,14 +843,14 @@ def _points(done, d, const_ef):
 def _dp_builder(d, cfg, dp_opts, demand_variant):
     def build(done):
         demand = done[('run', d, demand_variant)]['demand']
-        return task_dp, (demand, cfg.soc0, dp_opts, cfg.dp_lambda_max_ef, '', cfg.cycle)
+        return task_dp, (demand, cfg.soc0, dp_opts, cfg.dp_lambda_max_ef, cfg.vehicle, cfg.cycle)
     return build
 
 
 def _hs_builder(d, cfg, const_ef):
     def build(done):
         known = [(done[('run', d, k)]['metrics']['s0_used'], done[('run', d, k)]['metrics']) for k in const_ef]
-        base = {'cycle': cfg.cycle, 't_end': cfg.t_end, 'soc0': cfg.soc0}
+        base = {'cycle': cfg.cycle, 't_end': cfg.t_end, 'soc0': cfg.soc0, 'vehicle_config': cfg.vehicle}
         dp = done.get(('dp', d))
         return task_hindsight, (d, base, known, cfg.hs_s_lo, cfg.hs_s_hi, cfg.hs_soc_target, cfg.hs_tol,
                                 cfg.hs_max_runs, dp['soc_max'] if dp else None)
@@ -865,7 +882,7 @@ def _eq_builder(d, cfg, dp_opts, demand_variant, variants, const_ef):
         _, k = ecms_guess(_points(done, d, const_ef), cfg.soc0)
         demand = done[('run', d, demand_variant)]['demand']
         return task_dp_equal, (demand, cfg.soc0, dp_opts, dp['frontier'], targets, k or 0.2, cfg.dp_frontier_max_gap,
-                               cfg.dp_max_solves, dp['soc_max'], cfg.dp_lambda_max_ef, '', cfg.cycle,
+                               cfg.dp_max_solves, dp['soc_max'], cfg.dp_lambda_max_ef, cfg.vehicle, cfg.cycle,
                                cfg.dp_frontier_max_bracket)
     return build
 
@@ -1504,7 +1521,8 @@ def claim_reasons(claims, metrics, drivers, groups, gaps, style, dp, hindsight, 
 def compose_report(out, cfg, variants, metrics, drivers, groups, dp, dp_eq, hindsight, claims, checks, best,
                    timing, fig_names, per_run_fig_names, m3_table):
     md = ['# hev-sweep: offline batch of drivers × strategies × λ, DP optimum and hindsight-best EF\n',
-          f"Cycle `{cfg.cycle}`{'' if cfg.t_end < 0 else f' (first {cfg.t_end:g} s)'}, drivers "
+          f"Vehicle `{Path(cfg.vehicle).stem if cfg.vehicle else 'city_bus_18t'}`, "
+          f"cycle `{cfg.cycle}`{'' if cfg.t_end < 0 else f' (first {cfg.t_end:g} s)'}, drivers "
           f"{', '.join(drivers)}, strategies {', '.join(v.key for v in variants)}; SoC0 = {cfg.soc0}. "
           f"Wall time {timing['total_wall_s']:.1f} s on {timing['jobs']} process(es) "
           f"(task CPU {timing['task_cpu_s']:.1f} s). Sweep config: `{cfg.source}`; every run read the configuration "
@@ -1653,6 +1671,8 @@ def _parser():
     p.add_argument('--out', '-o', default=None, help='run folder [runs/sweep-<date>]')
     p.add_argument('--t-end', type=float, default=-1.0, help='stop each run after this sim time [s] (< 0: whole cycle)')
     p.add_argument('--cycle', default=None, help='cycle name or CSV path [config]')
+    p.add_argument('--vehicle', default=None, help='vehicle YAML or shipped name, e.g. city_bus_12m [config: '
+                   'config/vehicles/city_bus_18t.yaml]')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     return p
 
@@ -1692,6 +1712,8 @@ def config_from_args(args) -> SweepConfig:
         kw['equal_soc'] = args.equal_soc
     if args.cycle:
         kw['cycle'] = args.cycle
+    if args.vehicle is not None:
+        kw['vehicle'] = _vehicle_path(args.vehicle, Path.cwd())
     if args.t_end is not None:
         if not math.isfinite(args.t_end) or args.t_end == 0:
             raise SweepConfigError('command line', '--t-end', args.t_end,
@@ -1713,7 +1735,7 @@ def run_sweep(cfg: SweepConfig, out: Path, jobs: int = 2, figures: bool = True, 
         raise SweepConfigError('command line / config', 'drivers', bad, 'drivers of config/drivers.yaml: '
                                + ', '.join(known))
     load_cycle(cfg.cycle)              # a bad cycle fails here, not in every worker
-    _preflight()                       # ... and so does every other configuration file the workers read
+    _preflight(cfg.vehicle)            # ... and so does every other configuration file the workers read
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     # every run of the sweep reads ONE snapshot of the configuration (drivers, vehicle, style model, controller,
@@ -1723,7 +1745,10 @@ def run_sweep(cfg: SweepConfig, out: Path, jobs: int = 2, figures: bool = True, 
 
     from hev_powertrain.paths import config_path
     snap = out / 'config'
-    shutil.copytree(Path(config_path('evaluation.yaml')).parent, snap)
+    root = Path(config_path('evaluation.yaml')).parent
+    shutil.copytree(root, snap)
+    if cfg.vehicle and Path(cfg.vehicle).resolve().is_relative_to(root.resolve()):   # a shipped vehicle: its copy
+        cfg = replace(cfg, vehicle=str(snap.resolve() / Path(cfg.vehicle).resolve().relative_to(root.resolve())))
     old_env = os.environ.get('HEV_CONFIG_DIR')
     os.environ['HEV_CONFIG_DIR'] = str(snap.resolve())
     try:
@@ -1735,7 +1760,7 @@ def run_sweep(cfg: SweepConfig, out: Path, jobs: int = 2, figures: bool = True, 
             os.environ['HEV_CONFIG_DIR'] = old_env
 
 
-def _preflight():
+def _preflight(vehicle_config=''):
     """Load (and so validate) the vehicle, controller parameters, style model and evaluation constants the workers
     will use: a bad file is one ConfigError here, not a traceback in a worker after minutes of runs."""
     from hev_ecms_controller.config import load_params
@@ -1744,7 +1769,7 @@ def _preflight():
     from hev_style_recognizer.defaults import default_model_path
 
     from .metrics import EvaluationConstants
-    vehicle = load_vehicle()
+    vehicle = load_vehicle(vehicle_config or None)
     load_params()
     model_io.load(default_model_path())
     EvaluationConstants.load(vehicle=vehicle)

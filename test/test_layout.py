@@ -54,8 +54,10 @@ def test_colcon_build_installs_ros2_run_layout(tmp_path):
     # build from a copy so the test never writes build artefacts into the source tree
     shutil.copytree(ROOT / 'src', tmp_path / 'ws' / 'src', ignore=shutil.ignore_patterns('*.egg-info', '__pycache__'))
     shutil.copytree(ROOT / 'config', tmp_path / 'ws' / 'config')
+    shutil.copytree(ROOT / 'examples', tmp_path / 'ws' / 'examples', ignore=shutil.ignore_patterns('*.egg-info',
+                                                                                                 '__pycache__'))
     ws = tmp_path / 'ws'
-    proc = subprocess.run([colcon, '--log-base', str(ws / 'log'), 'build', '--base-paths', 'src',
+    proc = subprocess.run([colcon, '--log-base', str(ws / 'log'), 'build', '--base-paths', 'src', 'examples',
                            '--build-base', 'build', '--install-base', 'install'],
                           cwd=ws, capture_output=True, text=True, timeout=400, env=dict(os.environ))
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -66,6 +68,10 @@ def test_colcon_build_installs_ros2_run_layout(tmp_path):
         for exe in console_scripts(pkg):
             path = inst / pkg / 'lib' / pkg / exe
             assert path.is_file() and os.access(path, os.X_OK), f'ros2 run {pkg} {exe}: {path} missing'
+    # the example strategy plug-in is a colcon package too, and its entry point is installed for the registry
+    assert (inst / 'hev_thermostat' / 'share' / 'hev_thermostat' / 'package.xml').is_file()
+    eps = list((inst / 'hev_thermostat').glob('lib/python3*/site-packages/hev_thermostat*/entry_points.txt'))
+    assert eps and 'thermostat = hev_thermostat.thermostat:Thermostat' in eps[0].read_text()
     # each package's defaults are installed beside it
     assert (inst / 'hev_plant_sim' / 'share' / 'hev_plant_sim' / 'config' / 'cycles' / 'ccbc.csv').is_file()
     # the launch file of the graph is installed, and everything it names exists in the install tree

@@ -84,7 +84,7 @@ def run_matrix(drivers, cycles, strategies, workers=None):
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(7200)
+@pytest.mark.timeout(14400)      # the hang guard: ~45 min of CPU, several times that on a loaded machine
 def test_every_driver_completes_every_bus_cycle_under_every_builtin_strategy():
     from hev_plant_sim.cycle_tool import shipped_cycles
     from hev_plant_sim.drivers import driver_names

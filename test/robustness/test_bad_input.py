@@ -353,7 +353,7 @@ CASES = [
     # ---------------------------------------------------------------- controller (strategy) parameters
     C('ecms-unknown-strategy', 'ecms_controller',
       lambda t: P('strategy:=foo'),
-      'ecms_controller parameters', "key 'strategy'", "got 'foo'", 'one of ecms, aecms_soc, aecms_style'),
+      'ecms_controller parameters', "key 'strategy'", "got 'foo'", 'a registered strategy: ecms, aecms_soc, aecms_style'),
     C('ecms-lambda-nan', 'ecms_controller',
       lambda t: P('lambda_style:=nan'),
       "key 'lambda_style'", 'got nan', 'a finite number in [0.0, 1.0]'),

@@ -126,6 +126,18 @@ def _range(lo, hi, lo_open=False, hi_open=False):
     return f"{'(' if lo_open else '['}{_num(lo)}, {_num(hi)}{')' if hi_open else ']'}"
 
 
+def _values_in(lo, hi):
+    return f'values in {_range(lo, hi)}' if _range(lo, hi) else ''
+
+
+def _where(root, dotted):
+    """'`file.csv`' or 'inline' for the table at ``dotted``."""
+    spec = root
+    for part in dotted.split('.'):
+        spec = spec[part]
+    return f"`{spec['file']}`" if 'file' in spec else 'inline'
+
+
 class _Recorder(C._Ctx):
     log: list = []
 
@@ -182,26 +194,16 @@ class _Recorder(C._Ctx):
         with self._top() as top:
             x, y = super().curve(root, dotted, x_unit, y_unit, y_lo, y_hi)
             if top:
-                spec = root
-                for part in dotted.split('.'):
-                    spec = spec[part]
-                where = f"`{spec['file']}`" if 'file' in spec else 'inline'
-                self._rec(dotted, 'curve', f'{C._norm_unit(x_unit)} → {C._norm_unit(y_unit)}',
-                          f'values in {_range(y_lo, y_hi)}' if _range(y_lo, y_hi) else '',
-                          f'{where}, {x.size} points, {x[0]:g}..{x[-1]:g}')
+                self._rec(dotted, 'curve', f'{C._norm_unit(x_unit)} → {C._norm_unit(y_unit)}', _values_in(y_lo, y_hi),
+                          f'{_where(root, dotted)}, {x.size} points, {x[0]:g}..{x[-1]:g}')
             return x, y
 
     def map2d(self, root, dotted, x_unit, y_unit, z_unit, z_lo=-math.inf, z_hi=math.inf):
         with self._top() as top:
             x, y, z, src = super().map2d(root, dotted, x_unit, y_unit, z_unit, z_lo, z_hi)
             if top:
-                spec = root
-                for part in dotted.split('.'):
-                    spec = spec[part]
-                where = f"`{spec['file']}`" if 'file' in spec else 'inline'
                 self._rec(dotted, 'map2d', f'{C._norm_unit(x_unit)} × {C._norm_unit(y_unit)} → {C._norm_unit(z_unit)}',
-                          f'values in {_range(z_lo, z_hi)}' if _range(z_lo, z_hi) else '',
-                          f'{where}, {x.size}×{y.size}')
+                          _values_in(z_lo, z_hi), f'{_where(root, dotted)}, {x.size}×{y.size}')
             return x, y, z, src
 
 

@@ -1,0 +1,49 @@
+"""The extension points end to end through the graph: the example plug-in strategy (examples/hev_thermostat,
+selected by its registered name) on the second shipped vehicle (config/vehicles/city_bus_12m.yaml), with
+``hev-run --strategy thermostat --vehicle ...``; the bag's metrics equal the offline path's for the same spec, so the
+nodes really ran that strategy on that vehicle."""
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hev_experiments.metrics import EvaluationConstants, compute_metrics
+from hev_experiments.offline import RunSpec, run_offline
+from hev_experiments.run import nominal_voltage
+from hev_powertrain.config import load_vehicle
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+VEHICLE = ROOT / 'config' / 'vehicles' / 'city_bus_12m.yaml'
+T_END = 60.0                  # the CCBC's first launch and stop
+
+
+def test_plugin_strategy_on_the_second_vehicle_through_the_graph(tmp_path):
+    out = tmp_path / 'run'
+    did = str(10 + (os.getpid() * 7 + 3) % 80)
+    proc = subprocess.run([str(BIN / 'hev-run'), '--strategy', 'thermostat', '--vehicle', str(VEHICLE), '--t-end',
+                           str(T_END), '--no-figures', '--out', str(out), '--domain-id', did],
+                          capture_output=True, text=True, timeout=500)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    metrics = json.loads((out / 'metrics.json').read_text())
+    assert set(metrics) == {'moderate-3_thermostat'}
+    entry = metrics['moderate-3_thermostat']
+    spec = RunSpec(**entry['spec'])
+    assert spec.strategy == 'thermostat' and Path(spec.vehicle_config) == VEHICLE
+    veh = load_vehicle(VEHICLE)
+    off = run_offline(spec, vehicle=veh)
+    m_off = compute_metrics(off.trace, veh.battery.capacity_ah, nominal_voltage(veh), EvaluationConstants.load())
+    compared = 0
+    for key, v in m_off.items():
+        if key in ('wall_s', 'real_time_factor') or (isinstance(v, float) and math.isnan(v)):
+            continue
+        assert entry['metrics'][key] == pytest.approx(v, rel=1e-9, abs=1e-12), key
+        compared += 1
+    assert compared > 30 and entry['metrics']['fuel_g'] > 0
+    # ... and differ from the default vehicle's: the vehicle was really the 12 m one
+    big = run_offline(RunSpec(**dict(entry['spec'], vehicle_config='')))
+    assert big.summary['fuel_g'] != pytest.approx(off.summary['fuel_g'], rel=1e-3)

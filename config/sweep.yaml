@@ -8,8 +8,10 @@ sweep:
   # strategy tokens:  ecms_fixed = constant EF s = ecms_fixed_s (Table III);  ecms = constant EF, s0 derived from
   # the maps (hev_ecms_controller.strategies.derive_s0; our analogue of the paper's s0 = 2.6 of Tables IV-V);
   # aecms_soc = Eq. 29;  aecms_style = Eq. 30 at every lambda of `lambdas`;  aecms_style_soc = both (ours) at
-  # style_soc_lambda
+  # style_soc_lambda; any other registered strategy (a plug-in, e.g. thermostat: hev-sweep --help lists them) is a
+  # token of its own name, compared with the others against the same DP
   strategies: [ecms_fixed, ecms, aecms_soc, aecms_style, aecms_style_soc]
+  vehicle: ''                  # '' = config/vehicles/city_bus_18t.yaml (Table I); a path or a shipped name (city_bus_12m)
   ecms_fixed_s: 2.5            # Table III: ECMS with s = 2.5
   lambdas: [0.05, 0.10, 0.15]  # Tables IV-V: lambda = 0.05 / 0.10 / 0.15
   style_soc_lambda: 0.15       # lambda = 0.15 was the paper's best (Table IV)

@@ -47,3 +47,21 @@ def test_plugin_strategy_on_the_second_vehicle_through_the_graph(tmp_path):
     # ... and differ from the default vehicle's: the vehicle was really the 12 m one
     big = run_offline(RunSpec(**dict(entry['spec'], vehicle_config='')))
     assert big.summary['fuel_g'] != pytest.approx(off.summary['fuel_g'], rel=1e-3)
+
+
+def test_sweep_takes_the_vehicle_by_name_path_or_config(tmp_path, monkeypatch):
+    from hev_experiments import sweep as S
+    args = S._parser().parse_args(['--vehicle', 'city_bus_12m', '--strategies', 'ecms,thermostat'])
+    cfg = S.config_from_args(args)
+    assert Path(cfg.vehicle) == VEHICLE.resolve()
+    specs = [v.spec('moderate-3', cfg) for v in S.build_variants(cfg)]
+    assert [s.strategy for s in specs] == ['ecms', 'thermostat'] and {s.vehicle_config for s in specs} == {cfg.vehicle}
+    monkeypatch.chdir(ROOT)
+    cfg = S.config_from_args(S._parser().parse_args(['--vehicle', 'config/vehicles/city_bus_12m.yaml']))
+    assert Path(cfg.vehicle) == VEHICLE.resolve()
+    y = tmp_path / 'sweep.yaml'
+    y.write_text(f"sweep:\n  vehicle: {VEHICLE}\n")
+    assert Path(S.load_sweep_config(y).vehicle) == VEHICLE.resolve()
+    y.write_text("sweep:\n  vehicle: 3\n")
+    with pytest.raises(S.SweepConfigError, match="key 'sweep.vehicle'"):
+        S.load_sweep_config(y)

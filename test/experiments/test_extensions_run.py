@@ -43,10 +43,13 @@ def test_plugin_strategy_on_the_second_vehicle_through_the_graph(tmp_path):
             continue
         assert entry['metrics'][key] == pytest.approx(v, rel=1e-9, abs=1e-12), key
         compared += 1
-    assert compared > 30 and entry['metrics']['fuel_g'] > 0
-    # ... and differ from the default vehicle's: the vehicle was really the 12 m one
+    assert compared > 30
+    # the thermostat above soc_low at < 60 kW: the first launch and stop are electric
+    assert entry['metrics']['fuel_g'] == 0.0 and entry['metrics']['distance_km'] > 0.05
+    # ... on the 12 m bus's smaller pack: the same driving costs it more SoC than the 18 t bus's 70 Ah pack
     big = run_offline(RunSpec(**dict(entry['spec'], vehicle_config='')))
-    assert big.summary['fuel_g'] != pytest.approx(off.summary['fuel_g'], rel=1e-3)
+    drop_small, drop_big = 0.6 - off.summary['soc'], 0.6 - big.summary['soc']
+    assert drop_small > 1.2 * drop_big > 0
 
 
 def test_sweep_takes_the_vehicle_by_name_path_or_config(tmp_path, monkeypatch):

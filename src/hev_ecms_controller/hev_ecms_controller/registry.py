@@ -148,8 +148,9 @@ def refresh():
 
 
 def _dist_name(ep) -> str:
+    """The distribution that registered ``ep`` ('?' for an entry point made by hand, e.g. in a test)."""
     d = getattr(ep, 'dist', None)
-    return getattr(d, 'name', None) or getattr(getattr(d, 'metadata', {}), 'get', lambda k, v=None: v)('Name') or '?'
+    return (d.name if d is not None else None) or '?'
 
 
 def available_strategies() -> tuple:

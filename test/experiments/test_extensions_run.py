@@ -68,3 +68,20 @@ def test_sweep_takes_the_vehicle_by_name_path_or_config(tmp_path, monkeypatch):
     y.write_text("sweep:\n  vehicle: 3\n")
     with pytest.raises(S.SweepConfigError, match="key 'sweep.vehicle'"):
         S.load_sweep_config(y)
+
+
+def test_thermostat_in_a_sweep_against_ecms_aecms_style_and_the_dp(tmp_path):
+    out = tmp_path / 'sweep'
+    proc = subprocess.run([str(BIN / 'hev-sweep'), '--drivers', 'moderate-3', '--strategies',
+                           'ecms,aecms_style,thermostat', '--lambdas', '0.15', '--t-end', '120', '--no-hindsight',
+                           '--no-figures', '--out', str(out)], capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    report = (out / 'report.md').read_text()
+    for row in ('ecms_s0', 'aecms_style_l0.15', 'thermostat', 'DP (min ξ)'):
+        assert f'| moderate-3 | {row} | ' in report, row
+    doc = json.loads((out / 'metrics.json').read_text())
+    m = doc['runs']['moderate-3/thermostat']['metrics']
+    assert m['distance_km'] > 0.15 and doc['gaps']['moderate-3']['thermostat']['gap_fuel_equal_soc_pct'] is not None
+    # the DP is a lower bound of the thermostat too (same plant, same demand, regeneration at delta = 1)
+    lb = next(c for c in doc['checks'] if c['id'] == 'dp_lower_bound')
+    assert lb['verdict'] == 'pass'

@@ -164,7 +164,7 @@ def test_the_matrix_check_itself():
                      ({'error': 'BatteryLimitError: SoC left the window'}, 'BatteryLimitError'),
                      (dict(ok, end_gap_m=40.0), 'changed'), (dict(ok, min_gap_m=0.0), 'changed')):
         with pytest.raises(AssertionError, match=msg):
-            check_matrix(dict(res, **{('moderate-2', 'ccbc', 'ecms'): bad}))
-    fixed = dict(res, **{('moderate-3', 'arterial', s): ok for s in BUILTIN})    # a listed pair that now passes
+            check_matrix({**res, ('moderate-2', 'ccbc', 'ecms'): bad})
+    fixed = {**res, **{('moderate-3', 'arterial', s): ok for s in BUILTIN}}      # a listed pair that now passes
     with pytest.raises(AssertionError, match='changed'):
         check_matrix(fixed)

@@ -88,6 +88,8 @@ def test_blocks_are_all_accounted_for():
     assert {f'my_ems/{x}' for x in listed} == set(files)
 
 
+@pytest.mark.slow
+@pytest.mark.process
 @pytest.mark.timeout(1500)
 def test_the_page_works_as_written(tmp_path):
     blocks = doc_blocks(DOC.read_text())

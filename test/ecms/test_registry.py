@@ -1,4 +1,5 @@
 """The strategy registry (hev_ecms_controller.registry): entry points, the built-ins, plug-ins, their guard."""
+import configparser
 import importlib.metadata as md
 import math
 import re
@@ -89,10 +90,12 @@ def plugins(tmp_path, monkeypatch):
     sys.modules.pop('fake_ems', None)
 
 
-def test_builtins_are_registered_by_setup_py_entry_points():
-    setup = (ROOT / 'src/hev_ecms_controller/setup.py').read_text()
-    block = re.search(r"'hev_ecms_controller\.strategies': \[(.*?)\]", setup, re.S).group(1)
-    declared = dict(re.findall(r"'(\w+) = ([\w.:]+)'", block))
+def test_builtins_are_registered_by_setup_cfg_entry_points():
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / 'src/hev_ecms_controller/setup.cfg')
+    block = cfg['options.entry_points'][GROUP]
+    declared = dict(re.fullmatch(r'\s*(\w+)\s*=\s*([\w.:]+)\s*', line).groups()
+                    for line in block.splitlines() if line.strip())
     assert declared == registry._BUILTIN_TARGETS
     installed = {ep.name: ep.value for ep in md.entry_points(group=GROUP) if ep.name in BUILTIN}
     assert installed == declared, 'the venv is stale: re-run make venv'
@@ -215,6 +218,7 @@ def test_sweep_accepts_plugin_tokens(plugins):
         validate_config(replace(cfg, strategies=('broken',)))
 
 
+@pytest.mark.process
 def test_hev_run_help_lists_every_registered_strategy_and_refuses_others():
     out = subprocess.run([sys.executable, '-m', 'hev_experiments.run', '--help'], capture_output=True, text=True,
                          timeout=120)
@@ -227,6 +231,6 @@ def test_hev_run_help_lists_every_registered_strategy_and_refuses_others():
     assert 'Traceback' not in bad.stderr
 
 
-def test_the_module_doc_names_the_group_used_by_setup_py():
+def test_the_module_doc_names_the_group_used_by_setup_cfg():
     assert GROUP == 'hev_ecms_controller.strategies'
     assert textwrap.dedent(registry.__doc__).count(GROUP) >= 1

@@ -22,6 +22,8 @@ VEHICLE = ROOT / 'config' / 'vehicles' / 'city_bus_12m.yaml'
 T_END = 60.0                  # the CCBC's first launch and stop
 
 
+@pytest.mark.slow
+@pytest.mark.process
 def test_plugin_strategy_on_the_second_vehicle_through_the_graph(tmp_path):
     out = tmp_path / 'run'
     did = str(10 + (os.getpid() * 7 + 3) % 80)
@@ -70,6 +72,8 @@ def test_sweep_takes_the_vehicle_by_name_path_or_config(tmp_path, monkeypatch):
         S.load_sweep_config(y)
 
 
+@pytest.mark.slow
+@pytest.mark.process
 def test_thermostat_in_a_sweep_against_ecms_aecms_style_and_the_dp(tmp_path):
     out = tmp_path / 'sweep'
     proc = subprocess.run([str(BIN / 'hev-sweep'), '--drivers', 'moderate-3', '--strategies',

@@ -69,6 +69,7 @@ def one_line_error(r, *needles):
         assert n in r.stderr, (n, r.stderr)
 
 
+@pytest.mark.process          # runs hev-cycle
 def test_list_command():
     r = run('list')
     assert r.returncode == 0, r.stderr
@@ -86,6 +87,7 @@ def write(tmp_path, text, name='log.csv'):
     return p
 
 
+@pytest.mark.process          # runs hev-cycle
 def test_import_detects_delimiter_columns_units_and_keeps_the_distance(tmp_path):
     # semicolons, decimal commas, a comment, extra columns, time in ms, speed in mph, a start at 5 s
     rows = ['# logged by a data logger', 'Zeit;Time [ms];Speed (mph);Throttle']
@@ -121,6 +123,7 @@ def test_import_averages_a_noisy_high_rate_log(tmp_path):
     assert vk.sum() * 1.0 == pytest.approx(src.total_distance, rel=5e-3)
 
 
+@pytest.mark.process          # runs hev-cycle
 def test_import_without_header_needs_columns_and_units(tmp_path):
     p = write(tmp_path, '0 0\n1 3.6\n2 7.2\n3 0\n')
     one_line_error(run('import', p, '-o', tmp_path / 'a.csv'), 'no header row', '--time-col')
@@ -149,6 +152,7 @@ def test_import_without_header_needs_columns_and_units(tmp_path):
     ('time_s,speed_mps\n0,0\n1,90\n', ['log.csv:3', 'above 200 km/h']),
     ('# nothing\n', ['no data']),
 ])
+@pytest.mark.process          # runs hev-cycle
 def test_import_errors_are_one_line(tmp_path, text, needles):
     p = write(tmp_path, text)
     one_line_error(run('import', p, '-o', tmp_path / 'out.csv'), *needles)

@@ -14,6 +14,7 @@ from hev_powertrain.paths import config_path
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.process
 def test_doc_is_the_generators_output():
     doc = (ROOT / 'docs' / 'vehicle_schema.md').read_text(encoding='utf-8')
     assert doc == schema_doc.render_markdown(), \

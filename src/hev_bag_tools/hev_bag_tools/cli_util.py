@@ -42,3 +42,32 @@ def init_error_message(exc) -> str:
     C source locations ("..., at /project/src/rcl/arguments.c:415")."""
     import re
     return re.sub(r',? at /\S+\.c:\d+', '', ' '.join(str(exc).split())).strip()
+
+
+def input_conflict(output, inputs) -> str | None:
+    """Why writing ``output`` would overwrite or alter one of ``inputs`` (bag directories or files), or None.
+
+    Paths are compared resolved (symbolic links, ``..``, relative paths) and by inode (hard links): ``output``
+    must be none of the inputs, and not inside an input bag directory (a file written there would replace a
+    storage file or turn the bag into a directory that is no bag)."""
+    import os
+    from pathlib import Path
+    out = Path(output).expanduser().resolve()
+    for inp in inputs:
+        ip = Path(inp).expanduser().resolve()
+        if out == ip or (out.exists() and ip.exists() and os.path.samefile(out, ip)):
+            return f'{output} is the input {inp}'
+        if ip.is_dir():
+            if ip in out.parents:
+                return f'{output} is inside the input bag directory {inp}'
+            if out.exists():
+                for f in ip.iterdir():
+                    if f.is_file() and os.path.samefile(out, f):
+                        return f'{output} is the file {f.name} of the input bag {inp} (a link to it)'
+    return None
+
+
+def one_line(exc, limit: int = 600) -> str:
+    """An error message on one line (YAML and rmw errors span several), cut to ``limit`` characters."""
+    text = ' '.join(str(exc).split())
+    return text if len(text) <= limit else text[:limit] + '...'

@@ -2,9 +2,12 @@
 
 A strategy is a class registered under a name in the Python entry-point group ``hev_ecms_controller.strategies``
 (in the ``setup.py``/``pyproject.toml`` of any installed distribution). The four built-in strategies are
-registered the same way, by this package's own ``setup.py``::
+registered the same way, by this package's own ``setup.cfg``::
 
-    entry_points={'hev_ecms_controller.strategies': ['ecms = hev_ecms_controller.strategies:ConstantEF', ...]}
+    [options.entry_points]
+    hev_ecms_controller.strategies =
+        ecms = hev_ecms_controller.strategies:ConstantEF
+        ...
 
 A registered name is accepted wherever a strategy is chosen: the controller node's ``strategy`` parameter (and so
 the launch file's ``strategy:=``), ``hev-run --strategy``, ``hev-sweep --strategies`` / ``config/sweep.yaml``.
@@ -41,11 +44,11 @@ from functools import lru_cache
 from typing import Any, NamedTuple
 
 __all__ = ['GROUP', 'BUILTIN', 'Strategy', 'StrategyContext', 'SplitRequest', 'SplitChoice', 'StrategyError',
-           'available_strategies', 'check_strategy', 'get_strategy', 'strategy_info', 'describe_strategies', 'make_strategy',
-           'uses_style', 'refresh']
+           'available_strategies', 'check_strategy', 'strategy_check', 'get_strategy', 'strategy_info',
+           'describe_strategies', 'make_strategy', 'uses_style', 'refresh']
 
 GROUP = 'hev_ecms_controller.strategies'
-#: the built-in strategies, in the order they are listed (their entry points are in this package's setup.py)
+#: the built-in strategies, in the order they are listed (their entry points are in this package's setup.cfg)
 BUILTIN = ('ecms', 'aecms_soc', 'aecms_style', 'aecms_style_soc')
 _HOME = 'hev_ecms_controller'
 
@@ -157,13 +160,13 @@ def available_strategies() -> tuple:
     """Every registered strategy name: the built-ins first (in their documented order), then plug-ins by name.
 
     If this package's own entry points are missing (the source tree used without ``pip install -e``), the
-    built-ins are still available (their table below is what setup.py registers; a test keeps both equal)."""
+    built-ins are still available (their table below is what setup.cfg registers; a test keeps both equal)."""
     eps = _entry_points()
     names = [n for n in BUILTIN] + sorted(n for n in eps if n not in BUILTIN)
     return tuple(names)
 
 
-#: the built-in entry points (exactly those of setup.py; test/ecms/test_registry.py checks it)
+#: the built-in entry points (exactly those of setup.cfg; test/ecms/test_registry.py checks it)
 _BUILTIN_TARGETS = {
     'ecms': 'hev_ecms_controller.strategies:ConstantEF',
     'aecms_soc': 'hev_ecms_controller.strategies:SocFeedbackEF',
@@ -224,6 +227,20 @@ def check_strategy(name) -> str | None:
     except StrategyError as exc:
         return f'a strategy that can be loaded ({exc})'
     return None
+
+
+def strategy_check():
+    """A parameter check (the ``hev_powertrain.params`` check-factory form) for a strategy name: returns the name
+    if it is a usable registered strategy (built-in or plug-in, looked up when the check runs), else raises
+    ``BadValue`` with :func:`check_strategy`'s phrase. The ``strategy`` row of the controller's parameter table."""
+    from hev_powertrain.params import BadValue
+
+    def check(value):
+        problem = check_strategy(value)
+        if problem:
+            raise BadValue(problem)
+        return value
+    return check
 
 
 def strategy_info(name: str) -> dict:

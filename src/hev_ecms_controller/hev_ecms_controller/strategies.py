@@ -1,7 +1,7 @@
 """Equivalence-factor (EF) strategies for the ECMS cost (Eq. 27) and the default s0 (Eq. 29).
 
 The four built-in strategies, registered by name in the entry-point group ``hev_ecms_controller.strategies``
-(this package's setup.py) exactly like a plug-in (:mod:`.registry`, docs/add_strategy.md):
+(this package's setup.cfg) exactly like a plug-in (:mod:`.registry`, docs/add_strategy.md):
 
 ``ecms``             constant EF s = s0 (standard ECMS; the paper uses s = 2.5 in Table III, s0 = 2.6 in
                      Tables IV–V).

@@ -3,7 +3,10 @@
 # a smaller battery (40 Ah of the same cell family). Loaded and validated by hev_powertrain.config.load_vehicle();
 # the key reference is docs/vehicle_schema.md. The engine and motor CSVs beside this file are GENERATED from the
 # `calibration` blocks below: `python -m hev_powertrain.calibration config/vehicles/city_bus_12m.yaml`.
-# Every number that differs from city_bus_18t.yaml says why; the others are that file's (and its reasons).
+# Every number that differs from city_bus_18t.yaml says why; the others are that file's (and its reasons) —
+# including the values hev-calibrate fitted there to the paper's Table III for the parts both buses share
+# (accessories, engine efficiency level, driveline, brake blending; marked "as the calibrated city_bus_18t"), so
+# that a comparison of the two buses shows the lighter body, the smaller motor and the smaller battery only.
 schema_version: 1
 name: city_bus_12m
 
@@ -19,15 +22,19 @@ body:
   wheel_radius: {value: 0.5715, unit: m}    # Table I r
   delta_rot: {value: 1.04, unit: '1'}       # Table I rotating-mass coefficient delta
   grade: {value: 0.0, unit: rad}            # Eq. 3 theta; the paper's cycle is flat
-  # the same 6 kW auxiliary load as city_bus_18t.yaml (air compressor, steering, fans, 24 V; see there): the
-  # auxiliaries do not depend on the passenger load or the hybrid system
-  aux_power: {value: 6000.0, unit: W}
+  # the same accessory load as city_bus_18t.yaml (air compressor, steering, fans, 24 V; see there): the
+  # auxiliaries do not depend on the passenger load or the hybrid system. As the calibrated city_bus_18t: 4.38 kW,
+  # all of it electric (aux_engine_share 0)
+  aux_power: {value: 4380.3, unit: W}
+  aux_engine_share: {value: 0.0, unit: '1'}
 
 engine:
   idle_speed: {value: 800.0, unit: rpm}     # Table I / Fig. 3 lower speed bound (~800 rpm idle)
   max_speed: {value: 2600.0, unit: rpm}     # Table I maximum speed
   fuel_lhv: {value: 42.7, unit: MJ/kg}      # diesel lower heating value (EN 590 typical 42.6-43.0)
   fuel_density: {value: 0.835, unit: kg/L}  # diesel at 15 C (EN 590: 0.820-0.845)
+  # as the calibrated city_bus_18t (the same engine and the same generated Willans map): its efficiency level
+  fuel_scale: {value: 0.9610896, unit: '1'}
   # Full-load (brake) torque T_e,max(n), our own curve calibrated to Table I: 600 N*m plateau 1200-1600 rpm,
   # 125 kW peak power (497.4 N*m at 2400 rpm = 125.0 kW; the curve's maximum power is 125.0 kW near 2365 rpm),
   # 440 N*m (115 kW) at the 2600 rpm rated maximum, governor droop to 0 N*m at 2700 rpm.
@@ -111,7 +118,8 @@ battery:
 driveline:
   gear_ratios: {value: [6.25, 3.583, 2.22, 1.36, 1.0, 0.74], unit: '1'}  # Table I AMT ratios i0
   final_drive: {value: 6.17, unit: '1'}      # Table I i_f
-  efficiency: {value: 0.92, unit: '1'}       # eta_i of Eq. 13 (ours): AMT ~0.96-0.97 x hypoid axle ~0.95-0.96
+  # eta_i of Eq. 13: as the calibrated city_bus_18t (the same AMT and axle; AMT 0.96-0.98 x hypoid axle 0.94-0.97)
+  efficiency: {value: 0.92082561, unit: '1'}
   clutch_efficiency: {value: 1.0, unit: '1'} # Eq. 11 eta_c: rigid, no slip when engaged
 
 # AMT shift schedule (Fig. 5): up/down lines over throttle 0..1, speeds in km/h. Gears 2..6 in town, start in 2.
@@ -144,3 +152,9 @@ pedal:
                                              #   clutch slipping / motor launch; see hev_powertrain/pedal.py)
   max_brake_deceleration: {value: 5.0, unit: m/s^2}  # brake pedal = 1 -> 5.0 m/s^2 (~0.51 g), UN ECE R13
                                                      #   minimum full-service braking of M3 buses
+
+brakes:
+  # as the calibrated city_bus_18t: the motor brakes the driven rear axle only (the same chassis and axles)
+  regen_share_max: {value: 0.9890655, unit: '1'}
+  # as the calibrated city_bus_18t: regeneration down to standstill
+  regen_min_speed: {value: 0.0, unit: 'km/h'}

@@ -203,6 +203,26 @@ def test_split_rule_is_applied_within_the_feasible_set(plugins, vehicle):
     assert len(Split.seen) == n
 
 
+def test_split_rule_fuel_includes_the_engine_driven_accessories(plugins, vehicle):
+    """With engine-driven accessories (vehicle body.aux_engine_share > 0) the engine carries their torque too: a
+    rule that picks the ECMS's own engine torque gets the ECMS's own fuel rate and clutch torques."""
+    import dataclasses
+
+    import fake_ems
+    Split = fake_ems.Split
+    veh = dataclasses.replace(vehicle, aux_engine_power_w=3000.0)
+    kw = dict(s0=2.6, min_on_time_s=0.0, min_off_time_s=0.0)
+    c, ref = EcmsController(veh, EcmsParams(strategy='split_rule', **kw)), EcmsController(veh, EcmsParams(**kw))
+    v, g = 10.0, 3
+    e = ref.step(0.6, 0.0, v, g, 0.6)
+    assert e.engine_on and ref._t_acc(ref._n_in(v, g)) > 10.0          # the case under test: engine on, ~25 N·m
+    Split.script[:] = [(True, e.t_engine)]
+    r = c.step(0.6, 0.0, v, g, 0.6)
+    assert Split.seen[-1].t_engine_max == pytest.approx(c._te_max(c._n_in(v, g)) - c._t_acc(c._n_in(v, g)))
+    assert (r.t_engine, r.t_motor) == pytest.approx((e.t_engine, e.t_motor))
+    assert r.fuel_rate_gps == pytest.approx(e.fuel_rate_gps, rel=1e-12)
+
+
 def test_sweep_accepts_plugin_tokens(plugins):
     from dataclasses import replace
 

@@ -86,7 +86,8 @@ class SplitRequest(NamedTuple):
     motor_only_feasible: bool  # the motor alone meets the demand (engine off)
     t_engine_lo: float       # feasible engine torques when on: [t_engine_lo, t_engine_hi]
     t_engine_hi: float
-    t_engine_max: float      # full-load engine torque at n_rpm (0 if the engine cannot run)
+    t_engine_max: float      # engine torque available at the clutch at n_rpm: full load less the engine-driven
+                             # accessories (vehicle body.aux_engine_share); 0 if the engine cannot run
     ecms_engine_on: bool     # the ECMS optimum (Eq. 28) at ``ef``, without hysteresis: engine state ...
     ecms_t_engine: float     # ... and engine torque
 
@@ -372,5 +373,5 @@ def rule_traction(ctrl, t_dem, n, v, soc, ef):
     tm = sol.t_motor_hi if tm > sol.t_motor_hi else (sol.t_motor_lo if tm < sol.t_motor_lo else tm)
     etax, erow = ctrl._elec_row(n, ctrl._erow)
     p_el = float(np.interp(tm, etax, erow))
-    fuel = ctrl._fuel_s(n, te)
+    fuel = ctrl._fuel_s(n, te + ctrl._t_acc(n))          # the engine also drives its accessories (if any)
     return te, tm, 0.0, True, fuel, p_el, fuel + ef / ctrl.q_lhv * p_el, False, 1.0

@@ -41,7 +41,10 @@ MEANINGS = {
     'body.wheel_radius': 'dynamic wheel radius r (wheel torque ↔ force, wheel speed ↔ vehicle speed)',
     'body.delta_rot': 'rotating-mass coefficient δ (effective inertia = δ·m)',
     'body.grade': 'road grade θ (constant over the cycle)',
-    'body.aux_power': 'constant auxiliary electrical load drawn from the traction battery',
+    'body.aux_power': 'constant accessory (auxiliary) load; the share `aux_engine_share` of it is driven by the '
+                      'engine while it runs, the rest is electrical, drawn from the traction battery',
+    'body.aux_engine_share': 'share of `aux_power` driven by the engine\'s crankshaft while it runs (belt-driven '
+                             'compressor, steering pump, fan); 0 = all of it electric, at every step',
     'engine': 'the diesel engine',
     'engine.idle_speed': 'idle speed: the lowest speed the engine runs clutched; below it the motor drives alone',
     'engine.max_speed': 'maximum speed (must exceed idle_speed); the engine stops above it',
@@ -53,6 +56,8 @@ MEANINGS = {
                        'peak, speed rows covering idle..max speed; the fuel at T = 0 is `no_load_fuel`',
     'engine.no_load_fuel': 'fuel rate running unloaded (T = 0); read when the fuel table has no T = 0 column',
     'engine.fuel_map': 'alternative to `bsfc_map`: the fuel rate ṁ(n, T) directly, torque columns from >= 0',
+    'engine.fuel_scale': 'efficiency level of the whole fuel table: every point\'s fuel times this (1 = the table '
+                         'as given)',
     'motor': 'the traction motor (PMSM + inverter) at the gearbox input (P2)',
     'motor.max_torque': 'peak torque T_m,max (both directions)',
     'motor.max_power': 'peak power: constant torque up to max_power / max_torque, constant power above',
@@ -95,6 +100,10 @@ MEANINGS = {
     'pedal': 'the pedal map (pedals → torque demand, Eq. 5)',
     'pedal.launch_speed': 'input speed whose combined full-load torque a full throttle asks for below it (launch)',
     'pedal.max_brake_deceleration': 'deceleration asked for by a full brake pedal',
+    'brakes': 'brake blending between the motor and the friction brakes (optional section)',
+    'brakes.regen_share_max': 'largest share of a braking demand the motor may take (brake-force distribution onto '
+                              'the driven axle)',
+    'brakes.regen_min_speed': 'no regenerative braking below this vehicle speed',
 }
 
 #: keys read outside the recorded checks (documented by hand: ``spec.get(...)`` in config.py)
@@ -138,6 +147,16 @@ def _where(root, dotted):
     return f"`{spec['file']}`" if 'file' in spec else 'inline'
 
 
+def _given(root, dotted):
+    """Is the (optional) key ``dotted`` in the file?"""
+    cur = root
+    for part in dotted.split('.'):
+        if not isinstance(cur, dict) or part not in cur:
+            return False
+        cur = cur[part]
+    return True
+
+
 class _Recorder(C._Ctx):
     log: list = []
 
@@ -174,6 +193,17 @@ class _Recorder(C._Ctx):
             v = super().quantity(root, dotted, unit, lo, hi, lo_open, hi_open)
             if top:
                 self._rec(dotted, 'quantity', C._norm_unit(unit), _range(lo, hi, lo_open, hi_open), v)
+            return v
+
+    def optional_quantity(self, root, dotted, unit, default, lo=-math.inf, hi=math.inf, lo_open=False,
+                          hi_open=False):
+        with self._top() as top:
+            v = super().optional_quantity(root, dotted, unit, default, lo, hi, lo_open, hi_open)
+            if top:
+                given = _given(root, dotted)
+                self._rec(dotted, 'quantity', C._norm_unit(unit), _range(lo, hi, lo_open, hi_open),
+                          v if given else None)
+                self.log[-1]['default'] = float(default)
             return v
 
     def vector(self, root, dotted, unit, lo=-math.inf, hi=math.inf):
@@ -281,7 +311,7 @@ def collect():
 
 
 # ================================================================================================== AST coverage
-_METHODS = {'quantity', 'vector', 'integer', 'curve', 'map2d', 'node'}
+_METHODS = {'quantity', 'optional_quantity', 'vector', 'integer', 'curve', 'map2d', 'node'}
 
 
 def validator_keys(source=None) -> set[str]:
@@ -390,9 +420,12 @@ def render_markdown() -> str:
         for r in rows:
             if not r['key'].startswith(sec + '.'):
                 continue
+            optional = r.get('default') is not None
+            allowed = r['range'] + (f"; optional, default {_num(r['default'])}" if optional else '')
             cells = [f"`{r['key']}`", MEANINGS.get(r['key'], '**(no meaning: add it to schema_doc.MEANINGS)**'),
-                     _KINDS[r['kind']], r['unit'], r['range']]
-            cells += [_fmt_value(vals.get(r['key'], {}).get(n)) if r['key'] in vals else
+                     _KINDS[r['kind']], r['unit'], allowed.lstrip('; ')]
+            cells += [(f"({_num(r['default'])}: default)" if optional and vals.get(r['key'], {}).get(n) is None
+                       else _fmt_value(vals.get(r['key'], {}).get(n))) if r['key'] in vals else
                       ('a list per gear' if '<g>' in r['key'] else '—' if r['kind'] != 'section' else '')
                       for n in vnames]
             out.append('| ' + ' | '.join(c.replace('|', '\\|') for c in cells) + ' |')
@@ -402,7 +435,9 @@ def render_markdown() -> str:
     out += [f'| `{k}` | {w} | {a} |' for k, w, a in OTHER_KEYS]
     out.append('')
     out += ['A `—` in a vehicle\'s column: that file does not use the key (`engine.fuel_map` is the alternative to '
-            '`engine.bsfc_map`; the tracing reads it from a variant of the first file).', '']
+            '`engine.bsfc_map`; the tracing reads it from a variant of the first file). An *optional* key may be left '
+            'out: the validator then uses its default (shown in parentheses in the columns of the files without '
+            'it), which keeps a file written before the key existed simulated exactly as before.', '']
     return '\n'.join(out)
 
 

@@ -203,6 +203,20 @@ def test_split_rule_is_applied_within_the_feasible_set(plugins, vehicle):
     assert len(Split.seen) == n
 
 
+def test_a_retune_rebuilds_the_plugin_from_the_new_parameters(plugins, vehicle):
+    """A running controller's retune (ros2 param set of s0 / lambda_style / k_soc / soc_ref) reaches a plug-in: it
+    is built anew from the new parameters, keeps its split rule and stays behind the EF guard."""
+    import dataclasses
+    c = EcmsController(vehicle, EcmsParams(strategy='split_rule', s0=2.6))
+    assert c.step(0.2, 0.0, 8.0, 3, 0.6).ef == 2.6
+    c.retune(dataclasses.replace(c.params, s0=2.9))
+    assert c.strategy.wrapped.ctx.s0 == 2.9 and c._split_rule is not None and c.strategy.name == 'split_rule'
+    assert c.step(0.2, 0.0, 8.0, 3, 0.6).ef == 2.9
+    c = EcmsController(vehicle, EcmsParams(strategy='styled', s0=2.6, lambda_style=0.15))
+    c.retune(dataclasses.replace(c.params, lambda_style=0.3))
+    assert c.strategy.uses_style and c.strategy.wrapped.ctx.lambda_style == 0.3
+
+
 def test_split_rule_fuel_includes_the_engine_driven_accessories(plugins, vehicle):
     """With engine-driven accessories (vehicle body.aux_engine_share > 0) the engine carries their torque too: a
     rule that picks the ECMS's own engine torque gets the ECMS's own fuel rate and clutch torques."""

@@ -5,7 +5,7 @@ a BatteryLimitError when the SoC leaves the battery window) and the SoC stays in
 [soc_min, soc_max] at every step. Every one of the 432 runs must.
 
 Also checked, strictly: that the bus *drove* the cycle — at the end it is within ``END_GAP_M`` of the lead
-vehicle's final position (the driver catches up at the final stop) and it never ran into the lead vehicle. Eight
+vehicle's final position (the driver catches up at the final stop) and it never ran into the lead vehicle. Nine
 driver x cycle pairs do not, under every strategy alike (same pedals, same trajectory), because of the driver
 model (issue 18 reworks it): they are listed in ``KNOWN_DRIVER_LIMITS`` with the measured reason, and the test
 asserts that exactly these fail that check — a new failure fails the test, and so does a listed pair that starts
@@ -62,21 +62,27 @@ def one_run(driver, cycle, strategy):
         'window': (vehicle.battery.soc_min, vehicle.battery.soc_max)}
 
 
-#: (driver, cycle) pairs whose bus does not drive the whole cycle, measured (ecms; identical under every strategy):
+#: (driver, cycle) pairs whose bus does not drive the whole cycle, measured on the calibrated default bus and drivers
+#: (ecms; identical under every strategy; the end and collision gaps measured there, the lags on the way quoted from
+#: the runs before the calibration):
 #: the moderate style's 80 km/h desired speed and 0.5 m/s^2 / half-throttle caps (config/drivers.yaml, tuned to
 #: the CCBC's 60 km/h and +0.91 m/s^2) cannot follow the commuter cycle's 88 km/h cruise nor the arterial cycle's
 #: 64 km/h legs with +1.07 m/s^2 launches; the lead vehicle pulls away and the bus is still catching up when the
 #: cycle ends (mixed drivers then speed to 108-115 km/h in their aggressive episodes, and one runs into the lead
 #: vehicle as it brakes at the end). Issue 18 reworks the driver model.
 KNOWN_DRIVER_LIMITS = {
-    ('train-moderate-a', 'commuter'): 'short',    # 624 m short: pure moderate, top speed 80 km/h < 88.5
-    ('train-moderate-b', 'commuter'): 'short',    # 630 m short: same
-    ('moderate-1', 'commuter'): 'short',          # 366 m short: mostly moderate (lag 1.08 km at t = 269 s)
-    ('aggressive-1', 'commuter'): 'collision',    # catches up at 108 km/h, gap -7.7 m when the lead brakes
-    ('train-moderate-a', 'arterial'): 'short',    # 38 m short: the lead stops at the end, the bus still coming
-    ('train-moderate-b', 'arterial'): 'short',    # 43 m short
-    ('moderate-3', 'arterial'): 'short',          # 73 m short (lag 226 m at t = 66 s)
-    ('aggressive-1', 'arterial'): 'short',        # 151 m short: its moderate episodes fall behind (lag 281 m)
+    ('train-moderate-a', 'commuter'): 'short',    # 622 m short: pure moderate, top speed 80 km/h < 88.5
+    ('train-moderate-b', 'commuter'): 'short',    # 628 m short: same
+    ('moderate-1', 'commuter'): 'short',          # 363 m short: mostly moderate (lag 1.08 km at t = 269 s)
+    ('aggressive-1', 'commuter'): 'collision',    # catches up at 108 km/h, gap -8.0 m when the lead brakes
+    ('train-moderate-a', 'arterial'): 'short',    # 35 m short: the lead stops at the end, the bus still coming
+    ('train-moderate-b', 'arterial'): 'short',    # 40 m short
+    ('moderate-3', 'arterial'): 'short',          # 69 m short (lag 226 m at t = 66 s)
+    ('aggressive-1', 'arterial'): 'short',        # 133 m short: its moderate episodes fall behind (lag 281 m)
+    # since the calibrated drivers (config/drivers.yaml: aggressive oscillation_decel 0.72 m/s^2, was 0.8): at
+    # t = 682 s it closes on the lead at 13.9 m/s, 19 m behind, as the lead brakes from 8.4 m/s to a stop in 5 s;
+    # it brakes at 0.6-0.74 pedal from 683 s, too late: gap -9.5 m at the stop (all four strategies alike)
+    ('aggressive-1', 'wvu_city'): 'collision',
 }
 
 

@@ -250,6 +250,19 @@ def test_sweep_accepts_plugin_tokens(plugins):
         validate_config(replace(cfg, strategies=('ecsm',)))
     with pytest.raises(SweepConfigError, match='cannot be loaded'):
         validate_config(replace(cfg, strategies=('broken',)))
+    # the sweep's s0 (config sweep.s0, the paper's 2.6) is the plug-ins' s0 too
+    assert {v.s0 for v in build_variants(replace(cfg, strategy_s0=2.6))} == {2.6}
+
+
+def test_study_accepts_plugin_tokens(plugins):
+    from hev_experiments.study.spec import StudySpecError, parse_spec, variants
+    spec = parse_spec({'study': {'strategies': ['ecms', 'styled', 'split_rule'], 'lambdas': [0.15], 's0': [0, 2.6]}})
+    got = [(v.key, v.strategy, v.s0) for v in variants(spec)]
+    assert ('styled_l0.15', 'styled', 0.0) in got and ('split_rule_s2.6', 'split_rule', 2.6) in got
+    with pytest.raises(StudySpecError, match="key 'study.strategies'.*ecsm"):
+        parse_spec({'study': {'strategies': ['ecsm']}})
+    with pytest.raises(StudySpecError, match='cannot be loaded'):
+        parse_spec({'study': {'strategies': ['broken']}})
 
 
 @pytest.mark.process

@@ -9,6 +9,8 @@ PY     := $(VENV)/bin/python
 # hev_experiments last: it sits on top of the others (and owns console scripts that moved to it, which an older
 # version of another package would otherwise remove when that package is reinstalled after it)
 PKGS   := $(filter-out src/hev_experiments/setup.py,$(sort $(wildcard src/*/setup.py))) src/hev_experiments/setup.py
+# example plug-in packages (examples/*: e.g. the hev_thermostat strategy), installed editable after the core ones
+EXAMPLES := $(sort $(wildcard examples/*/setup.py))
 STAMP  := $(VENV)/.installed
 
 .PHONY: venv demo test bench sweep clean
@@ -17,11 +19,12 @@ venv: $(STAMP)
 
 # pip 26 installs our ament_python packages editable through PEP 660 (console scripts in .venv/bin); older pips
 # fall back to `setup.py develop`, which honours setup.cfg's script_dir=$$base/lib/<pkg> (the colcon layout).
-$(STAMP): requirements.txt build-constraints.txt $(PKGS) $(wildcard src/*/setup.cfg)
+$(STAMP): requirements.txt build-constraints.txt $(PKGS) $(wildcard src/*/setup.cfg) $(EXAMPLES) \
+          $(wildcard examples/*/setup.cfg)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q pip==26.3
 	$(PY) -m pip install -q -r requirements.txt
-	@for p in $(dir $(PKGS)); do \
+	@for p in $(dir $(PKGS) $(EXAMPLES)); do \
 	  echo "pip install -e $$p"; \
 	  $(PY) -m pip install -q --no-deps --build-constraint build-constraints.txt -e $$p || exit 1; \
 	done

@@ -8,10 +8,12 @@ sweep:
   # strategy tokens:  ecms_fixed = constant EF s = ecms_fixed_s (Table III);  ecms = constant EF s0 (below; the
   # paper's s0 = 2.6 of Tables IV-V);
   # aecms_soc = Eq. 29;  aecms_style = Eq. 30 at every lambda of `lambdas`;  aecms_style_soc = both (ours) at
-  # style_soc_lambda
+  # style_soc_lambda; any other registered strategy (a plug-in, e.g. thermostat: hev-sweep --help lists them) is a
+  # token of its own name, compared with the others against the same DP
   strategies: [ecms_fixed, ecms, aecms_soc, aecms_style, aecms_style_soc]
-  s0: 2.6                      # s0 of ecms / aecms_soc / aecms_style(_soc): the paper's Tables IV-V (<= 0: derived
-                               # from the maps, hev_ecms_controller.strategies.derive_s0)
+  vehicle: ''                  # '' = config/vehicles/city_bus_18t.yaml (Table I); a path or a shipped name (city_bus_12m)
+  s0: 2.6                      # s0 of ecms / aecms_soc / aecms_style(_soc) and plug-ins: the paper's Tables IV-V (<= 0:
+                               # derived from the maps, hev_ecms_controller.strategies.derive_s0)
   ecms_fixed_s: 2.5            # Table III: ECMS with s = 2.5
   lambdas: [0.05, 0.10, 0.15]  # Tables IV-V: lambda = 0.05 / 0.10 / 0.15
   style_soc_lambda: 0.15       # lambda = 0.15 was the paper's best (Table IV)

@@ -67,7 +67,7 @@ class EcmsControllerNode(HevNode):
         self.core = EcmsController(load_vehicle(s.vehicle_config or None), self.params)
         self.sync = ControllerSync(self.core.set_style_level, lockstep=s.time_mode == 'lockstep',
                                    period_s=s.period_s, style_sync=s.style_sync, style_timeout_s=s.style_timeout_s,
-                                   uses_style='style' in self.params.strategy, input_max_age_s=s.input_max_age_s,
+                                   uses_style=self.core.strategy.uses_style, input_max_age_s=s.input_max_age_s,
                                    rejections=self.rejections, log=self.get_logger())
         self.answered = 0
         self._guard_seen = {}

@@ -34,8 +34,10 @@ import signal
 from dataclasses import dataclass
 from pathlib import Path
 
+from hev_ecms_controller.registry import BUILTIN
+
 from .offline import RunSpec
-from .run import STRATEGIES, graph_nodes
+from .run import graph_nodes
 
 MAIN = 'plant_sim'
 #: escalation deadlines [s] (module docstring): publishers, and the recorder (drain + finishing the bag)
@@ -52,7 +54,8 @@ class Argument:
 
 ARGUMENTS = (
     Argument('driver', 'moderate-3', "driver name from config/drivers.yaml (hev-run --driver)"),
-    Argument('strategy', 'aecms_style', ' | '.join(STRATEGIES) + ' (hev-run --strategy)'),
+    Argument('strategy', 'aecms_style', 'a registered strategy: ' + ' | '.join(BUILTIN)
+             + ' or an installed plug-in (hev-run --help lists them; hev-run --strategy)'),
     Argument('lambda_style', '0.15', 'Eq. 30 gain (hev-run --lambda)'),
     Argument('s0', '0.0', 'EF s0; <= 0 = derived from the maps (hev-run --s0)'),
     Argument('cycle', 'ccbc', 'cycle name or CSV path (hev-run --cycle)'),

@@ -12,7 +12,7 @@ from pathlib import Path
 from hev_powertrain.errors import ConfigError
 from hev_powertrain.params import BadValue, boolean, integer, number
 
-from .variants import STRATEGY_TOKENS
+from .variants import STRATEGY_TOKENS, check_tokens
 
 EQUAL_SOC_MODES = ('all', 'best', 'none')
 
@@ -47,6 +47,7 @@ class SweepConfig:
     hs_tol: float = 2e-3
     hs_max_runs: int = 7
     t_end: float = -1.0
+    vehicle: str = ''            # vehicle YAML (absolute); '' = config/vehicles/city_bus_18t.yaml
     source: str = '<defaults>'
 
 
@@ -106,7 +107,7 @@ _HS = (('enabled', 'hindsight_enabled', _boolean),
        ('soc_target', 'hs_soc_target', lambda f, k, v: num(f, k, v, 0.3, 0.9)),
        ('tol', 'hs_tol', lambda f, k, v: num(f, k, v, 1e-5, 0.05)),
        ('max_runs', 'hs_max_runs', lambda f, k, v: _integer(f, k, v, 2, 40)))
-_SWEEP_KEYS = {'cycle', 'drivers', 'strategies', 'lambdas', 'dp', 'hindsight'} | {k for k, _, _ in _TOP}
+_SWEEP_KEYS = {'cycle', 'drivers', 'strategies', 'lambdas', 'dp', 'hindsight', 'vehicle'} | {k for k, _, _ in _TOP}
 
 
 def _sections(path):
@@ -134,6 +135,11 @@ def _sections(path):
 def _lists(path, d) -> dict:
     """cycle, drivers, strategies, lambdas of the 'sweep' section."""
     kw = {}
+    if 'vehicle' in d:
+        if not isinstance(d['vehicle'], str):
+            raise SweepConfigError(path, 'sweep.vehicle', d['vehicle'],
+                                   "a vehicle YAML path or a shipped vehicle's name ('' = the default)")
+        kw['vehicle'] = vehicle_path(d['vehicle'], Path(path).parent)
     if 'cycle' in d:
         if not isinstance(d['cycle'], str) or not d['cycle']:
             raise SweepConfigError(path, 'sweep.cycle', d['cycle'], 'a shipped cycle name or a CSV path')
@@ -166,10 +172,23 @@ def load_sweep_config(path=None) -> SweepConfig:
     return cfg
 
 
+def vehicle_path(v: str, base: Path) -> str:
+    """The sweep's vehicle as an absolute YAML path ('' = the default): a bare name is a shipped vehicle
+    (config/vehicles/<name>.yaml), a relative path is relative to ``base`` (the sweep YAML's folder, or the working
+    directory for the command line), so it keeps its meaning once the sweep reads its configuration snapshot."""
+    if not v:
+        return ''
+    if '/' not in v and not v.endswith('.yaml'):
+        from hev_powertrain.paths import config_path
+        return str(config_path(f'vehicles/{v}.yaml'))
+    p = Path(v)
+    return str((p if p.is_absolute() else Path(base) / p).resolve())
+
+
 def validate_config(c: SweepConfig, where='command line'):
-    bad = [s for s in c.strategies if s not in STRATEGY_TOKENS]
-    if bad:
-        raise SweepConfigError(where, 'strategies', bad, 'tokens from ' + ', '.join(STRATEGY_TOKENS))
+    problem = check_tokens(c.strategies)         # built-in tokens and registered plug-ins (variants.py)
+    if problem:
+        raise SweepConfigError(where, 'strategies', *problem)
     if not c.drivers:
         raise SweepConfigError(where, 'drivers', list(c.drivers), 'at least one driver')
     if len(set(c.drivers)) != len(c.drivers):
@@ -204,6 +223,8 @@ def config_from_args(args) -> SweepConfig:
         kw['equal_soc'] = args.equal_soc
     if args.cycle:
         kw['cycle'] = args.cycle
+    if getattr(args, 'vehicle', None) is not None:
+        kw['vehicle'] = vehicle_path(args.vehicle, Path.cwd())
     if args.t_end is not None:
         if not math.isfinite(args.t_end) or args.t_end == 0:
             raise SweepConfigError('command line', '--t-end', args.t_end,

@@ -28,11 +28,12 @@ def ef_per_co_state(vehicle, soc):
     return vehicle.battery.q_max_c * float(vehicle.battery.ocv(soc)) / vehicle.engine.fuel_lhv_j_per_g
 
 
-def lambda_eq33(res) -> float:
+def lambda_eq33(res, vk='') -> float:
     """Eq. 33's own value of charge [g per unit SoC]: Q_max U_oc / (Q_diesel eta_e eta_m).  With this terminal slope
-    the DP minimises fuel - (SoC_f - SoC_ref) * lambda = the numerator of xi: the xi-optimal control."""
-    c = res.constants['']
-    return res.vehicle().battery.capacity_ah * 3600.0 * res.u_nom() / (
+    the DP minimises fuel - (SoC_f - SoC_ref) * lambda = the numerator of xi: the xi-optimal control.  ``vk``: the
+    vehicle's key in the batch's Resources ('' = the shipped one)."""
+    c = res.constants[vk]
+    return res.vehicle(vk).battery.capacity_ah * 3600.0 * res.u_nom(vk) / (
         c.diesel_lhv_j_per_kg / 1000.0 * c.eta_engine * c.eta_motor)
 
 
@@ -54,17 +55,17 @@ def _timing(w0, c0, **extra):
     return {'wall_s': time.perf_counter() - w0, 'cpu_s': time.process_time() - c0, **extra}
 
 
-def task_dp(demand, soc0, opts_kw: dict, lam_max_ef: float, res) -> dict:
+def task_dp(demand, soc0, opts_kw: dict, lam_max_ef: float, res, vk='') -> dict:
     """The DP frontier's first points: the xi-optimal solve (terminal slope = Eq. 33's, ``lambda_eq33``) and, if it
     ends below soc0, a solve at a very high co-state (lam_max_ef as an EF) that gives the highest final SoC the
-    demand allows (soc0 is unreachable if that is below it)."""
+    demand allows (soc0 is unreachable if that is below it).  ``vk``: the vehicle (key of ``res``)."""
     from ..dp import DPOptions, build_controls
     w0, c0 = time.perf_counter(), time.process_time()
-    veh = res.vehicle()
+    veh = res.vehicle(vk)
     conv = ef_per_co_state(veh, soc0)
     opts = DPOptions(**opts_kw)
     ctrl = build_controls(veh, demand, opts)
-    lam33 = lambda_eq33(res)
+    lam33 = lambda_eq33(res, vk)
     p33, r = solve_point(ctrl, veh.battery, soc0, opts, lam33)
     front, soc_max = [p33], None
     if p33[0] < soc0:
@@ -73,7 +74,7 @@ def task_dp(demand, soc0, opts_kw: dict, lam_max_ef: float, res) -> dict:
         soc_max = pm[0]
     return {
         'xi_opt': {'fuel_g': r.fuel_g, 'soc_final': r.soc_final,
-                   'xi_l_per_100km': xi(res, r.fuel_g, r.soc_final, demand.distance_m),
+                   'xi_l_per_100km': xi(res, r.fuel_g, r.soc_final, demand.distance_m, vk),
                    'lambda_g_per_soc': lam33, 'lambda_as_ef': lam33 / conv, 'engine_starts': int(r.engine_starts),
                    'infeasible_steps': int(r.infeasible_steps), 'n_charge_clipped': int(r.n_charge_clipped),
                    'n_shortfall': int(np.count_nonzero(ctrl.shortfall)) if ctrl.shortfall is not None else 0},
@@ -177,12 +178,12 @@ def aim_lambda(pts, aim, k_ef, conv, lam_lo, lam_hi):
 class FrontierSolver:
     """The frontier of one driver's DP, grown one solve at a time (controls built at the first solve)."""
 
-    def __init__(self, demand, soc0, opts_kw, frontier, res, k_ef, lam_max_ef):
+    def __init__(self, demand, soc0, opts_kw, frontier, res, k_ef, lam_max_ef, vk=''):
         from ..dp import DPOptions
-        self.demand, self.soc0, self.res = demand, soc0, res
+        self.demand, self.soc0, self.res, self.vk = demand, soc0, res, vk
         self.opts = DPOptions(**opts_kw)
         self.front = [tuple(map(float, p)) for p in frontier]
-        self.conv = ef_per_co_state(res.vehicle(), soc0)
+        self.conv = ef_per_co_state(res.vehicle(vk), soc0)
         self.k_ef = k_ef
         self.lam_lo, self.lam_hi = 0.3 * self.conv, lam_max_ef * self.conv
         self.ctrl = None
@@ -197,8 +198,8 @@ class FrontierSolver:
     def solve(self, lam):
         from ..dp import build_controls
         if self.ctrl is None:
-            self.ctrl = build_controls(self.res.vehicle(), self.demand, self.opts)
-        p, _ = solve_point(self.ctrl, self.res.vehicle().battery, self.soc0, self.opts, lam)
+            self.ctrl = build_controls(self.res.vehicle(self.vk), self.demand, self.opts)
+        p, _ = solve_point(self.ctrl, self.res.vehicle(self.vk).battery, self.soc0, self.opts, lam)
         self.solves += 1
         self.front.append(p)
 
@@ -256,19 +257,19 @@ def _target_value(fs: FrontierSolver, s, reach, max_gap, max_bracket):
     lam_ok = v.get('lambda_resolved', True)
     v.update(soc_target=s, lambda_as_ef=v.get('lambda_g_per_soc', math.nan) / conv if lam_ok else math.nan,
              covered=bool(covered(fs.front, s, max_gap, max_bracket)),
-             xi_l_per_100km=xi(res, v['fuel_dp_g'], s, fs.demand.distance_m) if math.isfinite(v['fuel_dp_g'])
-             else math.nan)
+             xi_l_per_100km=xi(res, v['fuel_dp_g'], s, fs.demand.distance_m, fs.vk)
+             if math.isfinite(v['fuel_dp_g']) else math.nan)
     return v
 
 
 def task_dp_equal(demand, soc0, opts_kw: dict, frontier: list, targets: list, k_ef: float, max_gap: float,
-                  max_solves: int, soc_max, lam_max_ef, max_bracket, res, soc0_solves=2) -> dict:
+                  max_solves: int, soc_max, lam_max_ef, max_bracket, res, soc0_solves=2, vk='') -> dict:
     """(b) DP fuel at each target final SoC ([(name, soc)], plus soc0 itself when reachable): more frontier solves
     until every target lies between two points at most ``max_gap`` apart with F bracketed within ``max_bracket``
     (at most ``max_solves``; then at most ``soc0_solves`` for soc0), then ``frontier_value``.  The same as
     ``dp.solve_dp(soc_final=s)`` for every target (Everett), without a shooting per target."""
     w0, c0 = time.perf_counter(), time.process_time()
-    fs = FrontierSolver(demand, soc0, opts_kw, frontier, res, k_ef, lam_max_ef)
+    fs = FrontierSolver(demand, soc0, opts_kw, frontier, res, k_ef, lam_max_ef, vk)
     reach = soc_max if soc_max is not None else math.inf
     want = [(n, float(s)) for n, s in targets]
     if soc0 <= reach + 1e-9:

@@ -58,8 +58,8 @@ def equal_soc_targets(equal_soc, variants, metrics_of_driver):
 
 
 # ------------------------------------------------------------------------------------- binding (worker side)
-def dp_of_run(demand_run, soc0, opts_kw, lam_max_ef, res):
-    return task_dp(demand_run['demand'], soc0, opts_kw, lam_max_ef, res)
+def dp_of_run(demand_run, soc0, opts_kw, lam_max_ef, vk, res):
+    return task_dp(demand_run['demand'], soc0, opts_kw, lam_max_ef, res, vk)
 
 
 def hindsight_of_runs(driver, base_kw, const_runs, dp, s_lo, s_hi, target, tol, max_runs, res):
@@ -69,7 +69,7 @@ def hindsight_of_runs(driver, base_kw, const_runs, dp, s_lo, s_hi, target, tol, 
 
 
 def dp_equal_of_runs(runs, dp, hs, equal_soc, variants, demand_key, const_keys, soc0, opts_kw, max_gap,
-                     max_solves, lam_max_ef, max_bracket, res):
+                     max_solves, lam_max_ef, max_bracket, vk, res):
     """The equal-SoC DP of one driver from its runs ({variant: result}), DP and hindsight results."""
     mets = {v.key: runs[v.key]['metrics'] for v in variants}
     targets = equal_soc_targets(equal_soc, variants, mets)
@@ -78,7 +78,7 @@ def dp_equal_of_runs(runs, dp, hs, equal_soc, variants, demand_key, const_keys, 
     _, k = ecms_guess([(runs[k]['metrics']['s0_used'], runs[k]['metrics']['soc_final']) for k in const_keys],
                       soc0)
     return task_dp_equal(runs[demand_key]['demand'], soc0, opts_kw, dp['frontier'], targets, k or 0.2, max_gap,
-                         max_solves, dp['soc_max'], lam_max_ef, max_bracket, res)
+                         max_solves, dp['soc_max'], lam_max_ef, max_bracket, res, vk=vk)
 
 
 # ------------------------------------------------------------------------------------------------ the plan
@@ -108,11 +108,11 @@ def plan_tasks(cfg, variants, dp_opts: dict, figure_driver='moderate-3') -> list
         run = {k: Ref(('run', d, k)) for k in [v.key for v in variants]}
         dp = Ref(('dp', d)) if cfg.dp_enabled else None
         if cfg.dp_enabled:
-            tasks.append(Task(('dp', d), dp_of_run, (run[dkey], cfg.soc0, dp_opts, cfg.dp_lambda_max_ef, RESOURCES),
-                              2.5, 1))
+            tasks.append(Task(('dp', d), dp_of_run, (run[dkey], cfg.soc0, dp_opts, cfg.dp_lambda_max_ef, cfg.vehicle,
+                                                     RESOURCES), 2.5, 1))
         hs = None
         if cfg.hindsight_enabled:
-            base = {'cycle': cfg.cycle, 't_end': cfg.t_end, 'soc0': cfg.soc0}
+            base = {'cycle': cfg.cycle, 't_end': cfg.t_end, 'soc0': cfg.soc0, 'vehicle_config': cfg.vehicle}
             tasks.append(Task(('hindsight', d), hindsight_of_runs,
                               (d, base, [run[k] for k in const], dp, cfg.hs_s_lo, cfg.hs_s_hi, cfg.hs_soc_target,
                                cfg.hs_tol, cfg.hs_max_runs, RESOURCES), 1.5, 2))
@@ -121,5 +121,5 @@ def plan_tasks(cfg, variants, dp_opts: dict, figure_driver='moderate-3') -> list
             tasks.append(Task(('dp_equal', d), dp_equal_of_runs,
                               (run, dp, hs, cfg.equal_soc, variants, dkey, const, cfg.soc0, dp_opts,
                                cfg.dp_frontier_max_gap, cfg.dp_max_solves, cfg.dp_lambda_max_ef,
-                               cfg.dp_frontier_max_bracket, RESOURCES), 3.0, 1))
+                               cfg.dp_frontier_max_bracket, cfg.vehicle, RESOURCES), 3.0, 1))
     return tasks

@@ -4,6 +4,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from hev_powertrain.config import DEFAULT_VEHICLE
+
 from .results import gap_rows
 from .tables import (BENCH_COLS, GAP_COLS, TABLE_III_COLS, TABLE_V_COLS, bench_rows, md_table, table_iii, table_iv,
                      table_v)
@@ -54,7 +56,8 @@ def _check_md(c):
 
 def _header(cfg, r, timing):
     return ['# hev-sweep: offline batch of drivers × strategies × λ, DP optimum and hindsight-best EF\n',
-            f"Cycle `{cfg.cycle}`{'' if cfg.t_end < 0 else f' (first {cfg.t_end:g} s)'}, drivers "
+            f"Vehicle `{Path(cfg.vehicle or DEFAULT_VEHICLE).stem}`, "
+            f"cycle `{cfg.cycle}`{'' if cfg.t_end < 0 else f' (first {cfg.t_end:g} s)'}, drivers "
             f"{', '.join(r.drivers)}, strategies {', '.join(v.key for v in r.variants)}; SoC0 = {cfg.soc0}. "
             f"Wall time {timing['total_wall_s']:.1f} s on {timing['backend']} "
             f"(task CPU {timing['task_cpu_s']:.1f} s). Sweep config: `{cfg.source}`; every run read the configuration "

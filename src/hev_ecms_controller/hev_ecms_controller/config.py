@@ -13,7 +13,7 @@ from hev_node_base.params import TIME_MODE, base_param_names
 from hev_powertrain import params as P
 from hev_powertrain.errors import ConfigError
 
-from .strategies import STRATEGIES
+from .registry import strategy_check
 
 
 class EcmsConfigError(ConfigError):
@@ -43,9 +43,10 @@ TUNABLE_PARAMS = ('s0', 'lambda_style', 'k_soc', 'soc_ref')
 #: keys of the params file that the ROS node (not the core) consumes; load_params accepts and ignores them
 NODE_KEYS = base_param_names() + tuple(p.name for p in NODE_PARAMS)
 
-#: the check of every EcmsParams field (ranges: what keeps a strategy physical, see the field comments)
+#: the check of every EcmsParams field (ranges: what keeps a strategy physical, see the field comments); the
+#: strategy: any name registered in the entry-point group hev_ecms_controller.strategies (built-ins and plug-ins)
 CHECKS = {
-    'strategy': P.choice(STRATEGIES), 's0': P.number(-1e9, 100.0), 'lambda_style': P.number(0.0, 1.0),
+    'strategy': strategy_check(), 's0': P.number(-1e9, 100.0), 'lambda_style': P.number(0.0, 1.0),
     'k_soc': P.number(0.0, 50.0), 'soc_ref': P.number(0.0, 1.0), 'ef_min': P.number(1e-3, 100.0),
     'ef_max': P.number(1e-3, 100.0), 'q_lhv_j_per_g': P.number(-1e9, 1e5), 'n_candidates': P.integer(3, 2001),
     'min_on_time_s': P.number(0.0, 600.0), 'min_off_time_s': P.number(0.0, 600.0),
@@ -59,7 +60,7 @@ CHECKS = {
 @dataclasses.dataclass(frozen=True)
 class EcmsParams:
     # --- equivalence factor ---------------------------------------------------------------------------
-    strategy: str = 'ecms'            # one of STRATEGIES
+    strategy: str = 'ecms'            # a registered strategy (registry.available_strategies())
     s0: float = 0.0                   # <= 0: derive from the model (strategies.derive_s0, Eq. 29 constant
                                       # part); paper: 2.5 (Table III), 2.6 (Tables IV–V)
     lambda_style: float = 0.15        # Eq. 30; paper tried 0.05/0.10/0.15, 0.15 best (Tables IV–V)

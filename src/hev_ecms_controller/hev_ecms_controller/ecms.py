@@ -54,6 +54,7 @@ from . import modes
 from .config import TUNABLE_PARAMS, EcmsParams
 from .regen import regen_delta, regen_split
 from .safety import InputGuard
+from .registry import rule_traction
 from .strategies import derive_s0, make_strategy
 
 _INF = math.inf
@@ -197,8 +198,7 @@ class EcmsController:
         self.q_lhv = float(p.q_lhv_j_per_g) if p.q_lhv_j_per_g > 0 else float(eng.fuel_lhv_j_per_g)
         self._s0_derived = None
         self._tune(p)
-        self.style_regen = (p.strategy in ('aecms_style', 'aecms_style_soc')) if p.style_regen == 'auto' \
-            else (p.style_regen == 'on')
+        self.style_regen = self.strategy.style_regen if p.style_regen == 'auto' else (p.style_regen == 'on')
         self._launch_relief = bool(p.launch_below_soc_min)
         self._start_rate = p.start_penalty_g / max(p.min_on_time_s, p.dt)   # g/s
         self._min_on_steps = int(math.ceil(p.min_on_time_s / p.dt - 1e-9))
@@ -218,8 +218,11 @@ class EcmsController:
                 self._s0_derived = derive_s0(self.vehicle, self.q_lhv)
             self.s0, info = self._s0_derived
             self.s0_info = dict(info, source='derived (Eq. 29 constant part)')
+        # the registered strategy (built-in or plug-in, registry.py) built from these parameters; a retune builds it
+        # anew from the new ones (a plug-in that keeps state of its own starts that afresh)
         self.strategy = make_strategy(p.strategy, self.s0, p.lambda_style, p.k_soc, p.soc_ref,
-                                      p.ef_min, p.ef_max)
+                                      p.ef_min, p.ef_max, self.vehicle, p.dt, self.q_lhv)
+        self._split_rule = getattr(self.strategy, 'split', None)     # a plug-in's own split (registry.py)
 
     def retune(self, params):
         """Use ``params`` from the next step on: only the equivalence factor's tuning (``config.TUNABLE_PARAMS``:
@@ -242,6 +245,7 @@ class EcmsController:
         self.level = 0.0
         self.engine_starts = 0
         self.engine_stops = 0
+        self.strategy.reset()
 
     def set_style_level(self, level):
         """Record the latest driving-style level S (Eq. 24/25). Invalid levels are rejected (held)."""
@@ -370,6 +374,8 @@ class EcmsController:
         ef = self.strategy.ef(soc, self.level)
         if t_brk > 0.0:
             r = self._brake(t_brk, n, g, soc, ef, v)
+        elif self._split_rule is not None:
+            r = rule_traction(self, t_dem, n, v, soc, ef)
         else:
             r = self._traction(t_dem, n, soc, ef)
         t_e, t_m, t_fr, on, fuel, p_el, cost, infeasible, delta = r

@@ -5,7 +5,7 @@
       seeds:      [-1, 1, 2]                   # -1: the driver's own seed; >= 0 replaces it (the driver's noise)
       cycles:     [ccbc, my_route.csv]         # shipped names (config/cycles) or CSV files (relative to the spec)
       vehicles:   [default, my_bus.yaml]       # default = the shipped bus, or vehicle YAMLs (relative to the spec)
-      strategies: [ecms, aecms_style]          # strategy tokens of hev-sweep (ecms_fixed, ecms, aecms_soc, ...)
+      strategies: [ecms, aecms_style]          # strategy tokens of hev-sweep (ecms_fixed, ecms, aecms_soc, ..., plug-ins)
       lambdas:    [0.15]                       # Eq. 30 gains of aecms_style
       s0:         [0]                          # base EF: 0 = derived from the maps, > 0 fixed (not ecms_fixed)
       ecms_fixed_s: 2.5                        # the EF of ecms_fixed (Table III)
@@ -29,7 +29,7 @@ from hev_powertrain.params import BadValue
 from hev_powertrain.params import integer as integer_check
 
 from ..sweep.config import checked, in_range
-from ..sweep.variants import STRATEGY_TOKENS, resolve_token
+from ..sweep.variants import check_tokens, resolve_token
 
 DEFAULT_VEHICLE = 'default'
 
@@ -86,9 +86,9 @@ def _numbers(file, key, v, lo, hi, integer=False):
 
 def _strategies(file, key, v):
     toks = _names(file, key, v)
-    bad = [t for t in toks if t not in STRATEGY_TOKENS]
-    if bad:
-        raise StudySpecError(file, key, bad, 'strategy tokens from ' + ', '.join(STRATEGY_TOKENS))
+    problem = check_tokens(toks)                 # the built-in tokens and the registered plug-ins
+    if problem:
+        raise StudySpecError(file, key, problem[0], 'strategy ' + problem[1])
     return toks
 
 

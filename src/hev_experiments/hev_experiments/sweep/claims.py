@@ -190,6 +190,14 @@ def check_style_soc_end(metrics, drivers, variant, soc_ref=SOC_REF, tol=0.02):
             'values': vals, 'verdict': NA if ok is None else (PASS if ok else FAIL)}
 
 
+def _delta1_plugins(variants) -> tuple:
+    """Plug-in strategies without the style braking overload (regeneration at δ = 1, like ECMS): a DP with δ = 1
+    bounds them too."""
+    from hev_ecms_controller.registry import BUILTIN, strategy_info
+    return tuple(v.strategy for v in variants if v.strategy not in BUILTIN
+                 and not strategy_info(v.strategy)['style_regen'])
+
+
 def evaluate_claims(r, dp_delta) -> tuple[list, list]:
     """(claims, checks) of a SweepResults; the verdicts need the variants they compare (else 'not evaluated').
     ``dp_delta``: the DP's regeneration limit (config ``dp.delta``), which decides the strategies it bounds."""
@@ -208,7 +216,8 @@ def evaluate_claims(r, dp_delta) -> tuple[list, list]:
             claims.append(fn(m, drivers, groups, 'ecms_s0', style))
     checks = [check_calibration(m, drivers, groups, v) for v in (fixed, 'ecms_s0') if v and v in m[drivers[0]]]
     if r.dp:
-        inside = [v.key for v in r.variants if dp_delta >= 1.2 or v.strategy in ('ecms', 'aecms_soc')]
+        inside = [v.key for v in r.variants if dp_delta >= 1.2
+                  or v.strategy in ('ecms', 'aecms_soc') + _delta1_plugins(r.variants)]
         checks.append(check_dp_lower_bound(r.gaps, drivers, inside + ['hindsight_ecms']))
     if style and r.dp:
         checks.append(check_style_near_dp(r.gaps, drivers, style))

@@ -18,11 +18,13 @@ DESCRIPTION = ('hev-sweep: drivers x strategies x lambda on the offline path, th
 
 
 def _parser():
+    from ..run import _HelpFormatter, strategies_epilog
     p = argparse.ArgumentParser(prog='hev-sweep', description=DESCRIPTION,
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                                formatter_class=_HelpFormatter, epilog=strategies_epilog())
     p.add_argument('--config', default=None, help='sweep YAML [config/sweep.yaml]')
     p.add_argument('--drivers', default=None, help='comma-separated drivers [config]')
-    p.add_argument('--strategies', default=None, help='comma-separated of ' + ', '.join(STRATEGY_TOKENS) + ' [config]')
+    p.add_argument('--strategies', default=None, help='comma-separated of ' + ', '.join(STRATEGY_TOKENS)
+                   + ' or any registered strategy (listed below) [config]')
     p.add_argument('--lambdas', default=None, help='comma-separated Eq. 30 gains for aecms_style [config]')
     p.add_argument('--no-dp', action='store_true', help='skip the DP optimum')
     p.add_argument('--no-hindsight', action='store_true', help='skip the hindsight-best constant EF')
@@ -31,6 +33,8 @@ def _parser():
     p.add_argument('--out', '-o', default=None, help='run folder [runs/sweep-<date>]')
     p.add_argument('--t-end', type=float, default=-1.0, help='stop each run after this sim time [s] (< 0: whole cycle)')
     p.add_argument('--cycle', default=None, help='cycle name or CSV path [config]')
+    p.add_argument('--vehicle', default=None, help='vehicle YAML or shipped name, e.g. city_bus_12m [config: '
+                   'config/vehicles/city_bus_18t.yaml]')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     add_backend_arguments(p)
     return p
@@ -45,7 +49,8 @@ def _snapshot_and_load(cfg, out: Path):
     made = [p for p in (out, out / 'config') if not p.exists()]
     out.mkdir(parents=True, exist_ok=True)
     try:
-        res = load_resources(snapshot_config(out / 'config'), cycles=(cfg.cycle,))
+        snap = snapshot_config(out / 'config')
+        res = load_resources(snap, vehicles={cfg.vehicle: _vehicle_source(cfg.vehicle, snap)}, cycles=(cfg.cycle,))
         bad = [d for d in cfg.drivers if d not in res.drivers]
         if bad:
             raise SweepConfigError('command line / config', 'drivers', bad, 'drivers of config/drivers.yaml: '
@@ -57,8 +62,19 @@ def _snapshot_and_load(cfg, out: Path):
         raise
 
 
-def _eq33_ef(res):
-    c = res.constants['']
+def _vehicle_source(vehicle, snap: Path) -> str:
+    """Where the runs load the sweep's vehicle from: '' (the shipped default, from the snapshot), the snapshot's copy
+    of a vehicle of the configuration tree (so it is read from the same snapshot as everything else), else the
+    YAML itself."""
+    from ..resources import config_root
+    if not vehicle:
+        return ''
+    root, p = config_root().resolve(), Path(vehicle).resolve()
+    return str(snap.resolve() / p.relative_to(root)) if p.is_relative_to(root) else str(p)
+
+
+def _eq33_ef(res, vk=''):
+    c = res.constants[vk]
     return 1.0 / (c.eta_engine * c.eta_motor)
 
 
@@ -76,7 +92,7 @@ def run_sweep(cfg, out: Path, backend: BackendSpec = BackendSpec(), figures: boo
     res = _snapshot_and_load(cfg, out)
     fig_driver = 'moderate-3' if 'moderate-3' in cfg.drivers else cfg.drivers[0]
     r, timing = execute_sweep(cfg, variants, res, backend, fig_driver, progress)
-    return write_outputs(out, cfg, r, timing, fig_driver, figures, _eq33_ef(res))
+    return write_outputs(out, cfg, r, timing, fig_driver, figures, _eq33_ef(res, cfg.vehicle))
 
 
 def strip_timing(obj):

@@ -33,6 +33,11 @@ _DOMAIN_IDS = itertools.count((os.getpid() * 7) % 80)
 def pytest_addoption(parser):
     parser.addoption('--ros-domain-id', type=int, default=None,
                      help='first ROS_DOMAIN_ID the tests use (default: derived from the pid)')
+    parser.addoption('--matrix', choices=('quick', 'full'), default='quick',
+                     help='cells of test/experiments/test_cycle_matrix.py: quick (33 runs, the default) or full (every '
+                          'driver x cycle x built-in strategy, 432 runs, ~45 min of CPU)')
+    parser.addoption('--matrix-report', default=None, metavar='FILE',
+                     help='write every cell of the cycle matrix (JSON) to FILE')
     parser.addoption('--ecms-vehicle', choices=('shipped', 'synthetic'), default='shipped',
                      help='vehicle of the test/ecms controller tests (synthetic: built from the model classes with '
                           'plausible maps and a non-zero auxiliary load)')

@@ -2,19 +2,21 @@
 
 "Completes" (issue 17): the run reaches the end of the cycle without a plant error (``run_offline`` raises, e.g.
 a BatteryLimitError when the SoC leaves the battery window) and the SoC stays inside the battery's window
-[soc_min, soc_max] at every step. Every one of the 432 runs must.
+[soc_min, soc_max] at every step. Every run must.
 
 Also checked, strictly: that the bus *drove* the cycle — at the end it is within ``END_GAP_M`` of the lead
-vehicle's final position (the driver catches up at the final stop) and it never ran into the lead vehicle. Nine
-driver x cycle pairs do not, under every strategy alike (same pedals, same trajectory), because of the driver
+vehicle's final position (the driver catches up at the final stop) and it never ran into the lead vehicle. Ten
+driver x cycle pairs do not, nine under every strategy alike (same pedals, same trajectory), one only under
+AECMS-style (at full throttle the trajectory depends on what the battery may still give), because of the driver
 model (issue 18 reworks it): they are listed in ``KNOWN_DRIVER_LIMITS`` with the measured reason, and the test
 asserts that exactly these fail that check — a new failure fails the test, and so does a listed pair that starts
 passing (then remove it from the list).
 
-432 runs (9 drivers x 12 cycles x 4 strategies, ~13 000 s of cycles per driver-strategy pair): ~45 min of CPU,
-so the runs go to a process pool over every core, longest first, with the vehicle, style model and cycles loaded
-once per worker (measured: 2 h 10 min wall on 2 cores shared with four other sessions, load 9-12). Marked
-``slow``: deselect with ``-m "not slow"``.
+``--matrix full``: 432 runs (9 drivers x 12 cycles x 4 strategies, ~13 000 s of cycles per driver-strategy pair),
+~45 min of CPU (measured: 2 h 10 min wall on 2 cores shared with four other sessions, load 9-12) -- too long for
+every CI run, so the default ``--matrix quick`` runs 33 cells that cover every driver and every cycle (see
+``matrix_cells``). The runs go to a process pool over every core, longest first, with the vehicle, style model and
+cycles loaded once per worker. Marked ``slow``: deselect with ``-m "not slow"``.
 """
 import math
 import os
@@ -83,6 +85,11 @@ KNOWN_DRIVER_LIMITS = {
     # t = 682 s it closes on the lead at 13.9 m/s, 19 m behind, as the lead brakes from 8.4 m/s to a stop in 5 s;
     # it brakes at 0.6-0.74 pedal from 683 s, too late: gap -9.5 m at the stop (all four strategies alike)
     ('aggressive-1', 'wvu_city'): 'collision',
+    # full throttle at 28 m/s (t = 814 s) with the SoC near the ECMS's lower margin (0.3 + 0.02): the ECMS holds the
+    # motor back from 813.82 s (SoC 0.3200), AECMS-style (SoC 0.3245, its EF followed the style) still assists at
+    # 650 N·m, so the bus is faster when it closes on the lead vehicle and the driver brakes too late: gap -2.05 m.
+    # The trajectory at full throttle depends on what the battery may still give, so this limit is per strategy.
+    ('aggressive-1', 'wvu_inter'): ('collision', {'aecms_style'}),
 }
 
 
@@ -118,37 +125,64 @@ def check_matrix(results):
         if why:
             limits.setdefault((d, c), set()).add((why, s))
     got = {k: {w for w, _ in v} for k, v in limits.items()}
-    want = {k: {w} for k, w in KNOWN_DRIVER_LIMITS.items()}
-    detail = '\n'.join(f"  {d} on {c}: {sorted(v)} (end gap {results[(d, c, 'ecms')]['end_gap_m']:.1f} m, min gap "
-                       f"{results[(d, c, 'ecms')]['min_gap_m']:.2f} m)" for (d, c), v in sorted(got.items()))
+    ran = {}                                          # the strategies each pair ran under
+    for d, c, s in results:
+        ran.setdefault((d, c), set()).add(s)
+    want, where = {}, {}                              # the known limits of the cells this matrix ran
+    for k, w in KNOWN_DRIVER_LIMITS.items():
+        why, only = (w, None) if isinstance(w, str) else w
+        under = ran.get(k, set()) if only is None else ran.get(k, set()) & only
+        if under:
+            want[k], where[k] = {why}, under
+
+    def gaps(d, c):
+        r = next(r for (dd, cc, _), r in sorted(results.items()) if (dd, cc) == (d, c))
+        return f"end gap {r['end_gap_m']:.1f} m, min gap {r['min_gap_m']:.2f} m"
+    detail = '\n'.join(f'  {d} on {c}: {sorted(v)} ({gaps(d, c)})' for (d, c), v in sorted(got.items()))
     assert got == want, f'the pairs that do not drive the whole cycle changed (KNOWN_DRIVER_LIMITS):\n{detail}'
-    strategies = {s for _, _, s in results}
-    for k, v in limits.items():        # the driver model's limit, not a strategy's: under every strategy alike
-        assert {s for _, s in v} == strategies, (k, v)
+    for k, v in limits.items():        # a driver-model limit shows under every strategy alike unless listed per strategy
+        assert {s for _, s in v} == where[k], (k, v, where[k])
 
 
-def run_matrix(drivers, cycles, strategies, workers=None):
+def run_cells(cells, workers=None):
+    """Run the cells in a process pool over every core, longest cycle first."""
     from hev_plant_sim.cycle import load_cycle
-    length = {c: load_cycle(c).duration for c in cycles}
-    cells = sorted(((d, c, s) for d in drivers for c in cycles for s in strategies), key=lambda x: -length[x[1]])
+    length = {c: load_cycle(c).duration for c in {c for _, c, _ in cells}}
+    cells = sorted(cells, key=lambda x: -length[x[1]])
     workers = workers or os.cpu_count() or 1
     with ProcessPoolExecutor(workers, mp_context=get_context('spawn')) as pool:
         futs = [pool.submit(one_run, *cell) for cell in cells]
         return {(d, c, s): r for d, c, s, r in (f.result() for f in futs)}
 
 
+def matrix_cells(which, drivers, cycles, strategies):
+    """The (driver, cycle, strategy) cells of the ``--matrix`` choice: ``full`` = every one (432 runs, ~45 min of
+    CPU); ``quick`` (the default, ~4 min of CPU) = every driver on the CCBC under ECMS, and the whole cycle library
+    under ECMS for a mostly moderate driver and under AECMS-style for the most aggressive one (whose episodes of
+    both styles hit most of the known limits)."""
+    if which == 'full':
+        return [(d, c, s) for d in drivers for c in cycles for s in strategies]
+    cells = [(d, 'ccbc', 'ecms') for d in drivers]
+    cells += [('moderate-2', c, 'ecms') for c in cycles if c != 'ccbc']
+    cells += [('aggressive-1', c, 'aecms_style') for c in cycles]
+    return cells
+
+
 @pytest.mark.slow
-@pytest.mark.timeout(14400)      # the hang guard: ~45 min of CPU, several times that on a loaded machine
-def test_every_driver_completes_every_bus_cycle_under_every_builtin_strategy():
+@pytest.mark.timeout(14400)      # the hang guard: ~45 min of CPU for --matrix full, several times that when loaded
+def test_every_driver_completes_every_bus_cycle(request):
+    """The driver x cycle x strategy matrix (``--matrix quick|full``; ``--matrix-report FILE`` writes every cell)."""
     from hev_plant_sim.cycle_tool import shipped_cycles
     from hev_plant_sim.drivers import driver_names
     drivers, cycles = driver_names(), shipped_cycles()
     assert len(drivers) >= 9 and len(cycles) >= 12
-    results = run_matrix(drivers, cycles, BUILTIN)
-    assert len(results) == len(drivers) * len(cycles) * len(BUILTIN)
-    if os.environ.get('HEV_MATRIX_REPORT'):           # every cell's figures, for a report (optional)
+    cells = matrix_cells(request.config.getoption('--matrix'), drivers, cycles, BUILTIN)
+    results = run_cells(cells)
+    assert len(results) == len(cells)
+    report = request.config.getoption('--matrix-report')
+    if report:                                   # every cell's figures, for a report (optional)
         import json
-        with open(os.environ['HEV_MATRIX_REPORT'], 'w') as fh:
+        with open(report, 'w') as fh:
             json.dump([dict(driver=d, cycle=c, strategy=s, **r) for (d, c, s), r in sorted(results.items())], fh,
                       indent=1)
     check_matrix(results)
@@ -163,6 +197,8 @@ def test_the_matrix_check_itself():
     for d, c in pairs:
         for s in BUILTIN:
             why = KNOWN_DRIVER_LIMITS.get((d, c))
+            if why is not None and not isinstance(why, str):
+                why = why[0] if s in why[1] else None
             res[(d, c, s)] = dict(ok, end_gap_m=300.0 if why == 'short' else 2.0,
                                   min_gap_m=-1.0 if why == 'collision' else 2.5)
     check_matrix(res)

@@ -7,7 +7,7 @@ The four built-in strategies, registered by name in the entry-point group ``hev_
                      Tables IV–V).
 ``aecms_soc``        Eq. 29, SoC feedback: s = s0 + k·(SoC_ref − SoC). The extraction's sign is garbled;
                      we take the physical one: the EF rises when SoC falls below its reference, making
-                     battery energy dearer so the ECMS charges (PAPER_NOTES §3).
+                     battery energy dearer so the ECMS charges (Section IV, Eq. 29).
 ``aecms_style``      Eq. 30: s(t+T) = s0 + λ·S(t+T); S is the latest driving-style level (−3…3, 0 at
                      standstill), held until the recogniser publishes a new one (every T = 1 s, Eq. 25).
                      Fig. 14: λ = 0.15, s0 = 2.6, S = −1 → 2.45, S = +1 → 2.75.

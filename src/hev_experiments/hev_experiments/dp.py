@@ -2,7 +2,7 @@
 and the hindsight-best constant equivalence factor.
 
 Why: the paper compares online strategies with each other only; a complete evaluation also needs the best
-*possible* result on the same driving (PAPER_NOTES §4, "What the paper leaves open").
+*possible* result on the same driving (the paper reports no optimum to compare with).
 
 Demand trace (:class:`DemandTrace`)
 -----------------------------------

@@ -1,5 +1,5 @@
 """Benchmark: how fast ``hev-run`` stops after one of its nodes is SIGKILLed, and how much a SIGKILLed recorder
-loses (not a test; prints numbers, and ``run_all.py --only run_kill`` turns them into rows of the README table).
+loses (not a test; prints numbers, and ``run_all.py --only run_kill`` turns them into rows of the table in docs/performance.md).
 
     .venv/bin/python benchmarks/bench_run_kill.py [--victims plant_sim ecms_controller ...] [--reps 1]
 

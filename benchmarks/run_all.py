@@ -5,7 +5,7 @@
 
 Each figure is measured after a warm-up, over several repetitions, and reported as a median (and p99 where a
 distribution matters). Nothing here is a test: no figure fails the build; the table says which targets are met.
-Results go to benchmarks/results.json and benchmarks/results.md (the README's "Performance" section quotes them).
+Results go to benchmarks/results.json and benchmarks/results.md (docs/performance.md quotes them).
 """
 from __future__ import annotations
 

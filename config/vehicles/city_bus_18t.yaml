@@ -1,5 +1,5 @@
 # FITTED by hev-calibrate (config/calibration.yaml) to the paper's Table III (ECMS s = 2.5); base city_bus_18t_v1.yaml.
-# Residuals, sensitivity and bounds: the calibration report (report.md of its run folder; README "Calibration").
+# Residuals, sensitivity and bounds: the calibration report (report.md of its run folder; docs/results.md "Calibration").
 # Fitted values are marked "calibrated" below (written by `hev-calibrate --write-vehicle`; the comments of the base
 # that described the old values were updated by hand). The hand-built bus before the calibration:
 # config/vehicles/city_bus_18t_v1.yaml.

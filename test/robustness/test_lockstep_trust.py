@@ -30,7 +30,12 @@ def test_a_forged_set_and_a_future_flood_cost_no_step(tmp_path, domain_id, time_
     steps = graph_steps(r['bag'])
     n_steps = int(round(T_END / 0.02))
     pedal = sorted(set(steps['pedal']))
-    assert pedal == [k * 20_000_000 for k in range(n_steps + 1)], (len(pedal), n_steps)   # steps 0..N, no hole
+    # lockstep: steps 0..N, no hole. Realtime: the plant's clock does not wait for the recorder to match every topic,
+    # so on a loaded machine the bag may begin a few steps late (seen: 0.6 s) -- but it must begin before the attack
+    # (2 s) and have no hole from there to step N
+    first = 0 if time_mode == 'lockstep' else pedal[0] // 20_000_000
+    assert first * 0.02 < 2.0, f'the bag begins at {first * 0.02:.2f} s, after the attack started'
+    assert pedal == [k * 20_000_000 for k in range(first, n_steps + 1)], (len(pedal), first, n_steps)
     assert unanswered(steps) == []
     assert bad_commands(steps['cmds']) == 0
     assert steps['forged_recorded'] > 0           # the recorder saw the attack too (recorded, marked)

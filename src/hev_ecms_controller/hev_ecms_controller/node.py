@@ -28,7 +28,9 @@ Every rejection is counted in ``rejections`` (per kind) and logged at once, then
 """
 from __future__ import annotations
 
+from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.serialization import deserialize_message
 
 from hev_msgs_py import cdr
 from hev_msgs_py import convert as C
@@ -88,7 +90,7 @@ class EcmsControllerNode(HevNode):
         else:
             self.join_inputs(_INPUTS, self._on_inputs, what='step', step_ns=dt_ns, in_order=True,
                              max_skip=REALTIME_MAX_SKIP)
-        self.contract_subscription(T.STYLE_ESTIMATE, self._on_estimate)
+        self.trusted_input(T.STYLE_ESTIMATE, self._on_estimate_raw)     # only the contract recogniser's
         self.create_timer(0.05, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.retunes = []                 # (stamp of the last step answered before, {name: (old, new)}) per change
@@ -124,6 +126,14 @@ class EcmsControllerNode(HevNode):
     def _on_inputs(self, s: dict):
         self.sync.add_inputs(s[T.PEDAL].stamp_ns, s)
         self._answer()
+
+    def _on_estimate_raw(self, raw):
+        try:
+            msg = deserialize_message(raw, Vector3Stamped)
+        except Exception as exc:          # rclpy raises its own error types for a payload it cannot read
+            self.rejections(f'malformed {T.STYLE_ESTIMATE}', ' '.join(str(exc).split())[:200])
+            return
+        self._on_estimate(msg)
 
     def _on_estimate(self, msg):
         v = msg.vector

@@ -2,7 +2,8 @@
 
 ``StampJoin`` releases one set of records per stamp once every topic of it has arrived; ``RejectionLog`` counts and
 logs rejected inputs per kind, throttled per kind; ``InputJoin`` is the input stage of a lockstep node built from
-both: read a serialized message with its contract reader, join it, log every kind of rejection. The nodes use
+both: read a serialized message with its contract reader, join it, log every kind of rejection; ``SenderGate`` lets
+through only the messages of the publisher a node is wired to (by the sender's GID). The nodes use
 them through rclpy callbacks, the bag tools and the tests without any ROS at all.
 """
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 import time
 from typing import Callable
 
-__all__ = ['StampJoin', 'RejectionLog', 'InputJoin', 'JOIN_WHY']
+__all__ = ['StampJoin', 'RejectionLog', 'InputJoin', 'SenderGate', 'JOIN_WHY']
 
 
 class StampJoin:
@@ -334,3 +335,190 @@ class InputJoin:
     def last_released(self) -> int:
         """Stamp of the newest joined set [ns] (-1 before the first)."""
         return self.join.last_released
+
+
+class SenderGate:
+    """The trust boundary of a node's inputs (issue 14): a message is acted on only if it comes from the publisher the
+    node is wired to. Pure Python: the node passes each message's sender identity (the publisher GID of its message
+    info, bytes; ``hev_node_base.sender``) and a ``lookup(topic)`` of the ROS graph; the gate decides.
+
+    Wiring: ``expected[topic]`` names the node that publishes ``topic`` (the contract's publisher,
+    ``hev_msgs_py.topics``), in the subscribing node's ``namespace``. The endpoint of that node on the topic is
+    PINNED (its GID) as soon as the graph shows exactly one (``refresh``, which the node calls at start-up and on a
+    timer, or the first message): from then on only that endpoint is trusted on the topic. A later publisher with the
+    same node name (a forger that took the plant's name) is an ``impostor sender``; any other node's message is an
+    ``untrusted sender``. Both are dropped (counted in ``rejected``, logged through ``rejections``, throttled per
+    kind) and their verdict is cached, so a flood from one forger costs a dict look-up per message. A pinned endpoint
+    that has left the graph (its node restarted) is unpinned, and the next single endpoint of the expected node is
+    pinned. (Without DDS security a GID is as trustworthy as the rmw that reports it: this stops any ROS 2 program
+    on the domain, not one that forges RTPS packets.)
+
+    Never a lost message of the wired publisher: a sender the graph does not name yet (its node's name is
+    discovered after its endpoints; rmw reports ``UNKNOWN_NODE`` meanwhile), or two endpoints of the expected node
+    seen before either was pinned (``ambiguous``: they cannot be told apart), are HELD, in order, and released by a
+    later ``feed``/``refresh`` once the graph decides (or dropped and counted, if the sender turns out to be
+    another node). Bounds whatever the senders do: at most ``MAX_UNKNOWN`` senders held at once with at most
+    ``MAX_HELD`` payloads each (beyond: dropped as ``unidentified sender``), ``MAX_VERDICTS`` cached verdicts per
+    topic, and a held sender makes the gate look the graph up at most once per ``lookup_every_s`` per topic.
+
+    ``feed(topic, gid, payload)`` returns the payloads to act on now, in order (``[payload]`` from the wired
+    publisher, possibly after held ones of it; ``[]`` otherwise). ``refresh()`` returns ``[(topic, payload)]`` released.
+    ``lookup(topic)`` -> iterable of (node_name, node_namespace, gid bytes); ``info``: where pin/unpin lines go.
+    """
+
+    #: the node name rmw reports for an endpoint whose node it does not know yet (rmw_dds_common's graph cache)
+    UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+    #: cached verdicts per topic: a forger rotating through more publishers than this only costs graph look-ups
+    MAX_VERDICTS = 256
+    #: senders held at once, and payloads held per sender: 250 = 5 s of a 50 Hz topic (node names are discovered
+    #: milliseconds after the endpoints; a lockstep plant sends one message per topic and waits for the answer)
+    MAX_UNKNOWN = 16
+    MAX_HELD = 250
+    KINDS = ('untrusted sender', 'impostor sender', 'unidentified sender')
+
+    def __init__(self, expected: dict, namespace: str, lookup: Callable, rejections: 'RejectionLog',
+                 info: Callable[[str], object] | None = None, clock: Callable[[], float] = time.monotonic,
+                 lookup_every_s: float = 0.005):
+        self.expected = dict(expected)
+        self.namespace = namespace
+        self._lookup = lookup
+        self.rejections = rejections
+        self._info = info
+        self._clock = clock
+        self.lookup_every_s = float(lookup_every_s)
+        self.pinned: dict[str, bytes] = {}                              # topic -> GID of the trusted endpoint
+        self._verdicts: dict[str, dict] = {t: {} for t in self.expected}   # topic -> {gid: (kind, who)}
+        self._held: dict[tuple, list] = {}                              # (topic, gid) -> payloads, in order
+        self._last_lookup: dict[str, float] = {}
+        self.accepted = 0
+        self.rejected = dict.fromkeys(self.KINDS, 0)
+
+    def expect(self, topic: str, publisher: str):
+        """Wire ``topic`` to the node ``publisher`` (in ``namespace``)."""
+        self.expected[topic] = publisher
+        self._verdicts.setdefault(topic, {})
+
+    @property
+    def held(self) -> int:
+        """Payloads held for senders not decided yet."""
+        return sum(len(v) for v in self._held.values())
+
+    @property
+    def all_pinned(self) -> bool:
+        return len(self.pinned) == len(self.expected)
+
+    def feed(self, topic: str, gid: bytes, payload) -> list:
+        if self.pinned.get(topic) == gid:                 # the hot path: the wired publisher
+            if self._held and (topic, gid) in self._held:
+                out = self._held.pop((topic, gid))
+                out.append(payload)
+                self.accepted += len(out)
+                return out
+            self.accepted += 1
+            return [payload]
+        v = self._verdicts[topic].get(gid)
+        if v is None:
+            key = (topic, gid)
+            v = self._decide(topic, gid, force=key not in self._held)
+            if v is None:
+                return self._hold(topic, gid, payload)
+            if v[0] == 'trusted':
+                out = self._held.pop(key, [])
+                out.append(payload)
+                self.accepted += len(out)
+                return out
+            held = self._held.pop(key, [])
+            self._reject(v[0], topic, gid, v[1], len(held) + 1)
+            return []
+        self._reject(v[0], topic, gid, v[1])
+        return []
+
+    def refresh(self) -> list:
+        """Look the graph up for every topic: unpin endpoints that left, pin the expected node's single endpoint,
+        decide held senders. Returns [(topic, payload)] released (the wired publisher's held messages, in order)."""
+        out = []
+        for topic in self.expected:
+            eps = self._endpoints(topic)
+            self._repin(topic, eps)
+            for key in [k for k in self._held if k[0] == topic]:
+                v = self._verdict(topic, key[1], eps)
+                if v is None:
+                    continue
+                held = self._held.pop(key)
+                if v[0] == 'trusted':
+                    self.accepted += len(held)
+                    out.extend((topic, p) for p in held)
+                else:
+                    self._reject(v[0], topic, key[1], v[1], len(held))
+        return out
+
+    # ------------------------------------------------------------------ internals
+    def _endpoints(self, topic):
+        self._last_lookup[topic] = self._clock()
+        return [(name, ns, bytes(g)) for name, ns, g in self._lookup(topic)]
+
+    def _who(self, name, ns):
+        return f"node {ns.rstrip('/')}/{name}"
+
+    def _repin(self, topic, eps):
+        want = (self.expected[topic], self.namespace)
+        pin = self.pinned.get(topic)
+        if pin is not None and all(g != pin for _, _, g in eps):     # the pinned endpoint has left the graph
+            del self.pinned[topic]
+            self._verdicts[topic] = {g: v for g, v in self._verdicts[topic].items() if v[0] == 'untrusted sender'}
+            if self._info is not None:
+                self._info(f'{topic}: the publisher {self._who(*want)} (GID {pin.hex()}) has left the graph')
+            pin = None
+        if pin is None:
+            twins = [g for name, ns, g in eps if (name, ns) == want]
+            if len(twins) == 1:
+                self.pinned[topic] = twins[0]
+                self._verdicts[topic].pop(twins[0], None)
+                if self._info is not None:
+                    self._info(f'{topic}: acting on the messages of {self._who(*want)} (GID {twins[0].hex()}) only')
+
+    def _verdict(self, topic, gid, eps):
+        """(kind, who) of ``gid`` on ``topic`` given the endpoints ``eps`` (cached once final); None: undecided."""
+        if self.pinned.get(topic) == gid:
+            return ('trusted', None)
+        node = next(((name, ns) for name, ns, g in eps if g == gid), None)
+        if node is None or node[0] == self.UNKNOWN_NODE:
+            return None                                   # the graph does not name it yet
+        want = (self.expected[topic], self.namespace)
+        if node != want:
+            v = ('untrusted sender', self._who(*node))
+        elif topic in self.pinned:
+            v = ('impostor sender', f'{self._who(*node)} (another publisher with the name of the wired one)')
+        else:
+            return None                                   # two endpoints of the expected node: ambiguous, held
+        cache = self._verdicts[topic]
+        cache[gid] = v
+        if len(cache) > self.MAX_VERDICTS:
+            del cache[next(iter(cache))]
+        return v
+
+    def _decide(self, topic, gid, force):
+        last = self._last_lookup.get(topic)
+        if not force and last is not None and self._clock() - last < self.lookup_every_s:
+            return None
+        eps = self._endpoints(topic)
+        self._repin(topic, eps)
+        return self._verdict(topic, gid, eps)
+
+    def _hold(self, topic, gid, payload) -> list:
+        held = self._held.get((topic, gid))
+        if held is None and len(self._held) >= self.MAX_UNKNOWN or held is not None and len(held) >= self.MAX_HELD:
+            self._reject('unidentified sender', topic, gid, 'a publisher the graph does not name yet (held: '
+                         f'{self.held} messages of {len(self._held)} senders, the bound)')
+            return []
+        if held is None:
+            held = self._held[(topic, gid)] = []
+        held.append(payload)
+        return []
+
+    def _reject(self, kind, topic, gid, who, n=1):
+        self.rejected[kind] += n
+        pin = self.pinned.get(topic)
+        self.rejections(kind, f'{n} message(s) on {topic} from {who} (GID {gid.hex()}); this node acts on {topic} '
+                        f'only from {self._who(self.expected[topic], self.namespace)}'
+                        + (f' (GID {pin.hex()})' if pin else ''), n)

@@ -13,7 +13,10 @@ share lives here:
   (``hev_msgs_py.cdr_write``) where the topic has a writer, the ``publish_cdr`` parameter allows it and the rmw
   is one whose wire form the writers reproduce (``cdr_write.RMW_IMPLEMENTATIONS``: XCDR1 little-endian, as
   rmw_fastrtps writes), else as a message filled by ``hev_msgs_py.convert`` (the same payload);
-- **joined inputs**: ``join_inputs(readers, on_set)`` subscribes to serialized messages, reads them with the
+- **trusted inputs**: ``trusted_input(topic, on_raw)`` subscribes to a contract topic's serialized messages and
+  passes on only those of the topic's contract publisher, told by the sender's GID (``hev_node_base.sender`` takes
+  it from rcl, ``hev_msgs_py.join.SenderGate`` decides; the ``trust_senders`` parameter, default true);
+- **joined inputs**: ``join_inputs(readers, on_set)`` takes trusted inputs, reads them with the
   contract's CDR readers, joins them by stamp and logs every kind of rejection (``hev_msgs_py.join.InputJoin``,
   ``self.rejections``);
 - **start-up and exit**: ``unmatched_outputs`` / ``unmatched_inputs`` (lockstep: wait until every waited-for
@@ -38,7 +41,7 @@ from rclpy.node import Node
 from hev_msgs_py import cdr_write, convert
 from hev_msgs_py import qos as Q
 from hev_msgs_py import topics as T
-from hev_msgs_py.join import InputJoin, RejectionLog
+from hev_msgs_py.join import InputJoin, RejectionLog, SenderGate
 
 from .params import BASE_PARAMS
 
@@ -69,6 +72,8 @@ class HevNode(Node):
         #: rejected inputs by kind, each kind logged at once and then at most every 5 s, with a count
         self.rejections = RejectionLog(self.get_logger().warning)
         self.inputs: InputJoin | None = None     # see join_inputs
+        self.gate: SenderGate | None = None      # see trusted_input
+        self._trusted: dict[str, tuple] = {}     # topic -> (sender subscription, on_raw)
         self.publishes_cdr = (self.settings.publish_cdr and
                               rclpy.get_rmw_implementation_identifier() in cdr_write.RMW_IMPLEMENTATIONS)
 
@@ -142,9 +147,65 @@ class HevNode(Node):
         self._contract_subs[topic] = sub
         return sub
 
+    #: the gate's graph look-ups [s]: while a sender is held or a topic has no pinned publisher, every tick (the
+    #: wired publisher's first messages wait at most about this long once its node name is discovered); else every
+    #: GATE_IDLE_S, to notice a pinned publisher that left the graph
+    GATE_TICK_S = 0.01
+    GATE_IDLE_S = 1.0
+
+    def trusted_input(self, topic: str, on_raw: Callable[[bytes], None]):
+        """Subscribe to the serialized messages of contract ``topic`` and call ``on_raw(cdr_bytes)`` for each one its
+        contract publisher (``hev_msgs_py.topics``: ``spec(topic).publisher``, in this node's namespace) sent, in
+        order; every other sender's message is dropped, counted in ``gate.rejected`` and logged as an unexpected
+        sender (``self.rejections``). With ``trust_senders`` false: a plain rclpy subscription (any sender).
+        Returns the subscription (``get_publisher_count``)."""
+        if not self.settings.trust_senders:
+            return self.contract_subscription(topic, on_raw, raw=True)
+        from .sender import check_layout, sender_subscription
+        if self.gate is None:
+            check_layout(self)               # LayoutError (one line, exit 2) on a message info it cannot read
+            self.gate = SenderGate({}, self.get_namespace(), self._publishers_of, self.rejections,
+                                   info=self.get_logger().info)
+            from rclpy.clock import Clock, ClockType
+            self._gate_last = 0.0
+            self.create_timer(self.GATE_TICK_S, self._gate_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        s = T.spec(topic)
+        self.gate.expect(topic, s.publisher)
+        feed = self.gate.feed
+
+        def on_message(raw, gid):
+            for p in feed(topic, gid, raw):
+                on_raw(p)
+        sub = sender_subscription(self, topic, s.msg_class(), Q.PROFILES[s.qos], on_message)
+        self.add_waitable(sub)
+        self._trusted[topic] = (sub, on_raw)
+        self._contract_subs[topic] = sub
+        return sub
+
+    def _publishers_of(self, topic: str):
+        return [(i.node_name, i.node_namespace, bytes(i.endpoint_gid[:16]))
+                for i in self.get_publishers_info_by_topic(topic)]
+
+    def _gate_tick(self):
+        gate = self.gate
+        now = time.monotonic()
+        if not gate.held and gate.all_pinned and now - self._gate_last < self.GATE_IDLE_S:
+            return
+        self._gate_last = now
+        for topic, payload in gate.refresh():
+            self._trusted[topic][1](payload)
+
+    def destroy_node(self):
+        # the sender subscriptions leave the node; their rcl subscriptions are finalised when the last reference
+        # goes (an EventsExecutor still holds them until it is destroyed: never a callback on a freed one)
+        for sub, _ in self._trusted.values():
+            self.remove_waitable(sub)
+        self._trusted.clear()
+        return super().destroy_node()
+
     def join_inputs(self, readers: dict, on_set: Callable[[dict], None], what: str = 'step',
                     **join_kwargs) -> InputJoin:
-        """Subscribe to every topic of ``readers`` ({topic: hev_msgs_py.cdr reader}) as serialized messages, join
+        """Subscribe to every topic of ``readers`` ({topic: hev_msgs_py.cdr reader}) as trusted inputs, join
         them by stamp and call ``on_set({topic: record})`` for each complete set, in stamp order; rejections
         (malformed messages, stamps the join cannot use) are logged per kind. ``join_kwargs``: the StampJoin's
         bounds and which step it expects next (``hev_msgs_py.join.StampJoin``: ``step_ns``, ``in_order``, ...).
@@ -159,7 +220,7 @@ class HevNode(Node):
                 on_set(done)
                 done = more()
         for topic in readers:
-            self.contract_subscription(topic, lambda raw, t=topic: on_message(t, raw), raw=True)
+            self.trusted_input(topic, lambda raw, t=topic: on_message(t, raw))
         return join
 
     @property

@@ -23,6 +23,10 @@ BASE_PARAMS = (
           'publish the per-step topics as pre-built CDR bytes (hev_msgs_py.cdr_write: XCDR1 little-endian plain CDR, '
           'what rmw_fastrtps puts on the wire; 15-45 % less publisher CPU); used only on the rmw implementations of '
           'hev_msgs_py.cdr_write.RMW_IMPLEMENTATIONS, message objects elsewhere or when false (same payloads)'),
+    Param('trust_senders', True, boolean(),
+          'the trust boundary (issue 14): act on a contract input only if its sender (the publisher GID of the '
+          'message, hev_node_base.sender) is the endpoint of the topic\'s contract publisher; false: act on any '
+          'sender\'s message (see docs/robustness.md)', read_only=True),
     Param('executor', 'events', choice(EXECUTORS),
           "the executor run_node spins the node in: 'events' (rclpy.experimental.EventsExecutor) or 'single' "
           '(SingleThreadedExecutor)'),

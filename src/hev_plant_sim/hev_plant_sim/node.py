@@ -64,7 +64,8 @@ class PlantSimNode(HevNode):
         self.send = {t: self.contract_output(t) for t in _STATE_TOPICS}
         self.send_clock = self.contract_output(T.CLOCK) if s.publish_clock else None
         # taken serialized, read with hev_msgs_py.cdr: 3 us instead of rclpy's ~20 us, on the lockstep's critical path
-        self.cmd_sub = self.contract_subscription(T.TORQUE_CMD, self._on_command, raw=True)
+        # (only the contract controller's commands: a trusted input, told by the sender's GID)
+        self.cmd_sub = self.trusted_input(T.TORQUE_CMD, self._on_command)
         self._started = False
         self._t_start_wait = time.monotonic()
         self._t_last_publish = None

@@ -107,8 +107,36 @@ def safe_episodes(plant_log: Path) -> list[tuple[float, float | None]]:
     return out
 
 
-def run_attacked_graph(out: Path, domain_id: int, time_mode: str, t_end: float, attacker_args: list[str],
-                       strategy: str = 'aecms_style') -> dict:
+def graph_digest(bag) -> dict:
+    """{topic: (count, sha256)} of the graph's own messages in a bag: every contract topic except /clock (its
+    best-effort samples are recorded or not as the recorder keeps up), forged messages (frame_id ``forged``) left
+    out. Two runs whose nodes acted on the same inputs have the same digest, bit for bit."""
+    import hashlib
+
+    from hev_bag_tools.bag_reader import BagReader
+    from hev_msgs_py import topics as T
+    topics = [t for t in T.TOPICS if t != T.CLOCK]
+    out: dict = {}
+    for m in BagReader(bag).messages(topics):
+        if T.spec(m.topic).stamped and frame_id(m.data) == MARK:
+            continue
+        n, h = out.get(m.topic) or (0, hashlib.sha256())
+        h.update(len(m.data).to_bytes(4, 'little'))
+        h.update(m.data)
+        out[m.topic] = (n + 1, h)
+    return {t: (n, h.hexdigest()) for t, (n, h) in sorted(out.items())}
+
+
+def forged_recorded(bag) -> int:
+    """Messages in the bag marked ``forged`` (the recorder records every sender)."""
+    from hev_bag_tools.bag_reader import BagReader
+    from hev_msgs_py import topics as T
+    return sum(1 for m in BagReader(bag).messages([t for t in T.TOPICS if T.spec(t).stamped])
+               if frame_id(m.data) == MARK)
+
+
+def run_attacked_graph(out: Path, domain_id: int, time_mode: str, t_end: float, attacker_args: list[str] | None,
+                       strategy: str = 'aecms_style', attacker: Path = ATTACKER) -> dict:
     """Run plant + controller + recogniser + recorder (``time_mode``) for ``t_end`` s of sim time while
     graph_attacker.py (``attacker_args``) attacks; sample every node's RSS. Returns the bag path, the run's error
     (None: the plant finished its cycle slice), the attacker's JSON report, RSS samples and the logs folder."""
@@ -120,8 +148,8 @@ def run_attacked_graph(out: Path, domain_id: int, time_mode: str, t_end: float, 
     nodes = graph_nodes(spec, bag, time_mode=time_mode)
     g = GraphRun(nodes, main='plant_sim', domain_id=domain_id, log_dir=logs)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
-    attacker = subprocess.Popen([sys.executable, str(ATTACKER), *attacker_args], env=env, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+    attacker = (subprocess.Popen([sys.executable, str(attacker), *attacker_args], env=env, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True) if attacker_args is not None else None)
     rss: dict[str, list] = {}
     stop = threading.Event()
 
@@ -144,16 +172,19 @@ def run_attacked_graph(out: Path, domain_id: int, time_mode: str, t_end: float, 
     finally:
         stop.set()
         th.join()
-        try:
-            a_out, a_err = attacker.communicate(timeout=120)
-        except subprocess.TimeoutExpired:
-            attacker.kill()
-            a_out, a_err = attacker.communicate()
+        a_out = a_err = ''
+        if attacker is not None:
+            try:
+                a_out, a_err = attacker.communicate(timeout=120)
+            except subprocess.TimeoutExpired:
+                attacker.kill()
+                a_out, a_err = attacker.communicate()
     report = None
     for line in a_out.splitlines():
         if line.startswith('{'):
             report = json.loads(line)
-    return {'bag': bag, 'error': error, 'attacker': report, 'attacker_rc': attacker.returncode,
+    return {'bag': bag, 'error': error, 'attacker': report,
+            'attacker_rc': attacker.returncode if attacker is not None else None,
             'attacker_stderr': a_err[-2000:], 'rss': rss, 'logs': logs}
 
 

@@ -346,8 +346,8 @@ class SenderGate:
     ``hev_msgs_py.topics``), in the subscribing node's ``namespace``. The endpoint of that node on the topic is
     PINNED (its GID) as soon as the graph shows exactly one (``refresh``, which the node calls at start-up and on a
     timer, or the first message): from then on only that endpoint is trusted on the topic. A later publisher with the
-    same node name (a forger that took the plant's name) is an ``impostor sender``; any other node's message is an
-    ``untrusted sender``. Both are dropped (counted in ``rejected``, logged through ``rejections``, throttled per
+    same node name (a forger that took the plant's name) is an ``unexpected sender (name taken)``; any other node's
+    message is an ``unexpected sender``. Both are dropped (counted in ``rejected``, logged through ``rejections``, throttled per
     kind) and their verdict is cached, so a flood from one forger costs a dict look-up per message. A pinned endpoint
     that has left the graph (its node restarted) is unpinned, and the next single endpoint of the expected node is
     pinned. (Without DDS security a GID is as trustworthy as the rmw that reports it: this stops any ROS 2 program
@@ -358,7 +358,8 @@ class SenderGate:
     seen before either was pinned (``ambiguous``: they cannot be told apart), are HELD, in order, and released by a
     later ``feed``/``refresh`` once the graph decides (or dropped and counted, if the sender turns out to be
     another node). Bounds whatever the senders do: at most ``MAX_UNKNOWN`` senders held at once with at most
-    ``MAX_HELD`` payloads each (beyond: dropped as ``unidentified sender``), ``MAX_VERDICTS`` cached verdicts per
+    ``MAX_HELD`` payloads each, for at most ``HOLD_MAX_S`` (beyond: dropped as ``unidentified sender``),
+    ``MAX_VERDICTS`` cached verdicts per
     topic, and a held sender makes the gate look the graph up at most once per ``lookup_every_s`` per topic.
 
     ``feed(topic, gid, payload)`` returns the payloads to act on now, in order (``[payload]`` from the wired
@@ -374,7 +375,10 @@ class SenderGate:
     #: milliseconds after the endpoints; a lockstep plant sends one message per topic and waits for the answer)
     MAX_UNKNOWN = 16
     MAX_HELD = 250
-    KINDS = ('untrusted sender', 'impostor sender', 'unidentified sender')
+    #: a held sender still undecided after this long is given up (dropped as ``unidentified sender``): a publisher
+    #: that left before the graph named it, or a twin of the wired node that left [s of the gate's clock]
+    HOLD_MAX_S = 10.0
+    KINDS = ('unexpected sender', 'unexpected sender (name taken)', 'unidentified sender')
 
     def __init__(self, expected: dict, namespace: str, lookup: Callable, rejections: 'RejectionLog',
                  info: Callable[[str], object] | None = None, clock: Callable[[], float] = time.monotonic,
@@ -389,6 +393,7 @@ class SenderGate:
         self.pinned: dict[str, bytes] = {}                              # topic -> GID of the trusted endpoint
         self._verdicts: dict[str, dict] = {t: {} for t in self.expected}   # topic -> {gid: (kind, who)}
         self._held: dict[tuple, list] = {}                              # (topic, gid) -> payloads, in order
+        self._held_since: dict[tuple, float] = {}                       # (topic, gid) -> clock when first held
         self._last_lookup: dict[str, float] = {}
         self.accepted = 0
         self.rejected = dict.fromkeys(self.KINDS, 0)
@@ -411,6 +416,7 @@ class SenderGate:
         if self.pinned.get(topic) == gid:                 # the hot path: the wired publisher
             if self._held and (topic, gid) in self._held:
                 out = self._held.pop((topic, gid))
+                self._held_since.pop((topic, gid), None)
                 out.append(payload)
                 self.accepted += len(out)
                 return out
@@ -422,6 +428,7 @@ class SenderGate:
             v = self._decide(topic, gid, force=key not in self._held)
             if v is None:
                 return self._hold(topic, gid, payload)
+            self._held_since.pop(key, None)
             if v[0] == 'trusted':
                 out = self._held.pop(key, [])
                 out.append(payload)
@@ -443,7 +450,13 @@ class SenderGate:
             for key in [k for k in self._held if k[0] == topic]:
                 v = self._verdict(topic, key[1], eps)
                 if v is None:
+                    if self._clock() - self._held_since[key] > self.HOLD_MAX_S:
+                        held = self._held.pop(key)
+                        del self._held_since[key]
+                        self._reject('unidentified sender', topic, key[1], 'a publisher the graph did not name '
+                                     f'within {self.HOLD_MAX_S:g} s', len(held))
                     continue
+                self._held_since.pop(key, None)
                 held = self._held.pop(key)
                 if v[0] == 'trusted':
                     self.accepted += len(held)
@@ -465,7 +478,7 @@ class SenderGate:
         pin = self.pinned.get(topic)
         if pin is not None and all(g != pin for _, _, g in eps):     # the pinned endpoint has left the graph
             del self.pinned[topic]
-            self._verdicts[topic] = {g: v for g, v in self._verdicts[topic].items() if v[0] == 'untrusted sender'}
+            self._verdicts[topic] = {g: v for g, v in self._verdicts[topic].items() if v[0] == 'unexpected sender'}
             if self._info is not None:
                 self._info(f'{topic}: the publisher {self._who(*want)} (GID {pin.hex()}) has left the graph')
             pin = None
@@ -486,9 +499,9 @@ class SenderGate:
             return None                                   # the graph does not name it yet
         want = (self.expected[topic], self.namespace)
         if node != want:
-            v = ('untrusted sender', self._who(*node))
+            v = ('unexpected sender', self._who(*node))
         elif topic in self.pinned:
-            v = ('impostor sender', f'{self._who(*node)} (another publisher with the name of the wired one)')
+            v = ('unexpected sender (name taken)', f'{self._who(*node)} (another publisher with the name of the wired one)')
         else:
             return None                                   # two endpoints of the expected node: ambiguous, held
         cache = self._verdicts[topic]
@@ -513,6 +526,7 @@ class SenderGate:
             return []
         if held is None:
             held = self._held[(topic, gid)] = []
+            self._held_since[(topic, gid)] = self._clock()
         held.append(payload)
         return []
 

@@ -1,0 +1,78 @@
+"""Issue 14, the trust boundary by sender: a node acts only on inputs from the publisher it is wired to.
+
+The stamp rules of the lockstep join (hev_msgs_py.join.StampJoin) stop forged, replayed and future stamps, but a
+message with exactly the stamp a node expects next can only be told from the plant's by its sender. Here the whole
+graph runs as separate processes and next_stamp_attacker.py, its own process on the same domain, forges for every
+plant step k the controller's and recogniser's input set stamped k + dt (the next step) and a torque command for
+step k (the one the plant waits for), with other plausible values -- once as a node of its own name, once with the
+real plant's name (its publishers created after the real plant's first message).
+
+Expected, lockstep: the graph's own messages in the bag (every contract topic; the forged ones, which the recorder
+records too, left out) are bit-identical to an unattacked run's, and the controller and the plant logged the
+rejections as unexpected senders. On main (stamp rules only) the forged values are applied and the digests differ.
+Realtime: the forged commands never put the plant on its safe command for longer than its watchdog period.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from graph_attack_helpers import (forged_recorded, graph_digest, graph_steps, run_attacked_graph, safe_episodes,
+                                  unanswered)
+
+pytestmark = pytest.mark.slow
+
+ATTACKER = Path(__file__).resolve().parent / 'next_stamp_attacker.py'
+T_END = 6.0                      # s of sim time; the attack runs from 1 s to 5 s
+ATTACK = ['--start-after-s', '1', '--until-s', '5']
+
+
+def _rejected_lines(logs: Path, node: str) -> list[str]:
+    return [ln for ln in (logs / f'{node}.log').read_text(errors='replace').splitlines()
+            if 'rejected unexpected sender' in ln]
+
+
+@pytest.fixture(scope='module')
+def unattacked(tmp_path_factory, session_domain_id):
+    r = run_attacked_graph(tmp_path_factory.mktemp('clean'), session_domain_id, 'lockstep', T_END, None)
+    assert r['error'] is None, r['error']
+    return graph_digest(r['bag'])
+
+
+@pytest.mark.parametrize('name', ['next_stamp_attacker', 'plant_sim'])
+def test_a_forged_next_step_from_another_sender_is_not_applied(tmp_path, domain_id, unattacked, name):
+    r = run_attacked_graph(tmp_path, domain_id, 'lockstep', T_END, ['--name', name, *ATTACK], attacker=ATTACKER)
+    assert r['attacker_rc'] == 0 and r['attacker'], r['attacker_stderr']
+    rep = r['attacker']
+    assert rep['sent'] >= 5 * 150, rep           # every plant step from 1 s to 5 s was forged
+    assert r['error'] is None, r['error']
+    assert forged_recorded(r['bag']) > 0         # the recorder saw them (it records every sender)
+    got = graph_digest(r['bag'])
+    differ = [t for t in unattacked if got.get(t) != unattacked[t]]
+    assert not differ, f'the forged values were applied: {differ} differ from the unattacked run'
+    steps = graph_steps(r['bag'])
+    assert unanswered(steps) == []
+    for node in ('ecms_controller', 'style_recognizer', 'plant_sim'):
+        assert _rejected_lines(r['logs'], node), f'{node} logged no "rejected unexpected sender"'
+
+
+def test_realtime_forged_commands_never_hold_the_plant_beyond_its_watchdog(tmp_path, domain_id):
+    r = run_attacked_graph(tmp_path, domain_id, 'realtime', T_END, ['--name', 'plant_sim', *ATTACK],
+                           attacker=ATTACKER)
+    assert r['attacker_rc'] == 0 and r['attacker'], r['attacker_stderr']
+    assert r['error'] is None, r['error']
+    assert _rejected_lines(r['logs'], 'plant_sim'), 'the plant logged no rejected forged command'
+    steps = graph_steps(r['bag'])
+    assert unanswered(steps) == []
+    from hev_plant_sim.params import PARAMS
+    watchdog_s = next(p.default for p in PARAMS if p.name == 'watchdog_s')
+    eps = safe_episodes(r['logs'] / 'plant_sim.log')
+    t_stop = r['attacker']['t_last']
+    print(f"realtime: {r['attacker']['sent']} forged messages; plant safe-command episodes {eps}; the attack "
+          f'stopped at {t_stop:.3f}')
+    assert all(b is not None for _, b in eps), eps            # the plant never stayed on its safe command
+    # issue 14: no longer than the watchdog period after the attack stops (the forged commands are not taken, so
+    # an episode -- the machine's load can cause one -- ends when the controller's commands come back)
+    late = [(a, b) for a, b in eps if b > t_stop and b - max(a, t_stop) > watchdog_s]
+    assert not late, (late, watchdog_s)

@@ -136,9 +136,10 @@ def forged_recorded(bag) -> int:
 
 
 def run_attacked_graph(out: Path, domain_id: int, time_mode: str, t_end: float, attacker_args: list[str] | None,
-                       strategy: str = 'aecms_style', attacker: Path = ATTACKER) -> dict:
+                       strategy: str = 'aecms_style', attacker: Path = ATTACKER, wait_ready: bool = False) -> dict:
     """Run plant + controller + recogniser + recorder (``time_mode``) for ``t_end`` s of sim time while
-    graph_attacker.py (``attacker_args``) attacks; sample every node's RSS. Returns the bag path, the run's error
+    ``attacker`` (graph_attacker.py; None args: no attacker) attacks -- started first, and with ``wait_ready`` the
+    graph only once the attacker printed its first line (its node is up); sample every node's RSS. Returns the bag path, the run's error
     (None: the plant finished its cycle slice), the attacker's JSON report, RSS samples and the logs folder."""
     from hev_experiments.graph import GraphError, GraphRun
     from hev_experiments.offline import RunSpec
@@ -150,6 +151,9 @@ def run_attacked_graph(out: Path, domain_id: int, time_mode: str, t_end: float, 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
     attacker = (subprocess.Popen([sys.executable, str(attacker), *attacker_args], env=env, stdout=subprocess.PIPE,
                                  stderr=subprocess.PIPE, text=True) if attacker_args is not None else None)
+    ready = ''
+    if attacker is not None and wait_ready:
+        ready = attacker.stdout.readline()       # the attacker's node is up (EOF if it died: its report says why)
     rss: dict[str, list] = {}
     stop = threading.Event()
 
@@ -180,7 +184,7 @@ def run_attacked_graph(out: Path, domain_id: int, time_mode: str, t_end: float, 
                 attacker.kill()
                 a_out, a_err = attacker.communicate()
     report = None
-    for line in a_out.splitlines():
+    for line in (ready + a_out).splitlines():
         if line.startswith('{'):
             report = json.loads(line)
     return {'bag': bag, 'error': error, 'attacker': report,

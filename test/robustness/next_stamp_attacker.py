@@ -3,19 +3,21 @@ the stamps are right, only the sender is wrong. Issue 14's trust boundary by sen
 
     python next_stamp_attacker.py [--name plant_sim] [--start-after-s 1] [--until-s 5] [--wait-s 120]
 
-It follows the plant's pedal messages; for each plant step k it sends at once, before the plant can:
+It follows the controller's torque commands (best effort, depth 1: always the newest, never a backlog). When the
+controller has answered plant step k, every node expects step k + dt next, so at once, racing the plant, it sends:
 
 - a forged input set of the controller and the recogniser (pedal, odom, accel, battery, powertrain) stamped k + dt
-  -- the step every subscriber expects next from the plant -- with other, plausible values;
-- a forged torque command stamped k -- the step the plant waits for an answer to -- finite and within the limits;
+  with other, plausible values;
+- a forged torque command stamped k + dt -- the answer the plant will wait for next -- finite and within the
+  limits;
 - at each whole second, a forged style estimate (level 3) for the period that has just ended.
 
 ``--name plant_sim``: the attacker's node takes the real plant's name; its publishers are created only after the
-real plant's first message arrived (the real publisher came first). Every forged message carries header.frame_id
+controller's first answer (the real plant published first). Every forged message carries header.frame_id
 ``forged`` (no node reads frame ids) so the bag tells them apart.
 
-Prints one JSON line {"sent": N, "by_topic": {...}, "first_k": ..., "last_k": ..., "t_first": wall s, "t_last": ...} and exits 0 once it has seen a
-plant step at or after --until-s; exit 1 if no plant step came within --wait-s of silence.
+Prints ``ready`` once its node is up, then one JSON line {"sent": N, "by_topic": {...}, "first_k": ..., "last_k": ..., "t_first": wall s, "t_last": ...}
+and exits 0 once it has seen an answer at or after --until-s; exit 1 if no answer came within --wait-s of silence.
 """
 from __future__ import annotations
 
@@ -25,7 +27,9 @@ import sys
 import time
 
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
 
 from hev_msgs_py import topics as T
 from hev_msgs_py.qos import qos_for
@@ -48,13 +52,18 @@ class NextStampAttacker(Node):
         self.t_first = self.t_last = None      # wall times of the first and last forged set
         self.done = False
         self.seen_at = time.monotonic()
-        self.create_subscription(T.spec(T.PEDAL).msg_class(), T.PEDAL, self._on_pedal, qos_for(T.PEDAL))
+        self.newest = -1
+        self.create_subscription(T.spec(T.TORQUE_CMD).msg_class(), T.TORQUE_CMD, self._on_command,
+                                 qos_profile_sensor_data)
 
-    def _on_pedal(self, m):
+    def _on_command(self, m):
         if m.header.frame_id == MARK:
             return
         self.seen_at = time.monotonic()
         k = m.header.stamp.sec * S + m.header.stamp.nanosec
+        if k <= self.newest:
+            return
+        self.newest = k
         if self.pubs is None:     # publishers only after the real plant is there (and has published)
             self.pubs = {t: self.create_publisher(T.spec(t).msg_class(), t, qos_for(t)) for t in FORGED}
         if k < self.start_ns or self.done:
@@ -68,7 +77,7 @@ class NextStampAttacker(Node):
         self.last_k = k
         for t in INPUTS:
             self.send(t, k + DT)
-        self.send(T.TORQUE_CMD, k)
+        self.send(T.TORQUE_CMD, k + DT)
         if (k + DT) % S == 0:
             self.send(T.STYLE_ESTIMATE, k + DT - S)
 
@@ -113,12 +122,17 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     rclpy.init()
     a = NextStampAttacker(args.name, int(args.start_after_s * S), int(args.until_s * S))
+    ex = SingleThreadedExecutor()
+    ex.add_node(a)
+    ex.spin_once(timeout_sec=0)
+    print('ready', flush=True)
     try:
         while not a.done:
             if time.monotonic() - a.seen_at > args.wait_s:
-                print(json.dumps({'error': f'no plant step for {args.wait_s} s', 'sent': a.sent}), flush=True)
+                print(json.dumps({'error': f'no answered plant step for {args.wait_s} s', 'sent': a.sent}),
+                      flush=True)
                 return 1
-            rclpy.spin_once(a, timeout_sec=0.05)
+            ex.spin_once(timeout_sec=0.05)
         time.sleep(0.5)          # let DDS deliver the last samples before the publishers go
         print(json.dumps({'sent': a.sent, 'by_topic': a.by_topic, 'first_k': a.first_k, 'last_k': a.last_k,
                           't_first': a.t_first, 't_last': a.t_last}),

@@ -3,8 +3,9 @@
 The stamp rules of the lockstep join (hev_msgs_py.join.StampJoin) stop forged, replayed and future stamps, but a
 message with exactly the stamp a node expects next can only be told from the plant's by its sender. Here the whole
 graph runs as separate processes and next_stamp_attacker.py, its own process on the same domain, forges for every
-plant step k the controller's and recogniser's input set stamped k + dt (the next step) and a torque command for
-step k (the one the plant waits for), with other plausible values -- once as a node of its own name, once with the
+step k the controller answers the controller's and recogniser's input set stamped k + dt (the step every node
+expects next) and a torque command for step k + dt (the answer the plant waits for next), with other plausible
+values -- once as a node of its own name, once with the
 real plant's name (its publishers created after the real plant's first message).
 
 Expected, lockstep: the graph's own messages in the bag (every contract topic; the forged ones, which the recorder
@@ -24,8 +25,12 @@ from graph_attack_helpers import (forged_recorded, graph_digest, graph_steps, ru
 pytestmark = pytest.mark.slow
 
 ATTACKER = Path(__file__).resolve().parent / 'next_stamp_attacker.py'
-T_END = 6.0                      # s of sim time; the attack runs from 1 s to 5 s
-ATTACK = ['--start-after-s', '1', '--until-s', '5']
+#: s of sim time. Lockstep: 60 s (~5-10 s wall) so that the attacker, which nothing waits for, is matched with the
+#: graph's endpoints long before the run ends (a 10 s run took 0.9 s wall: sometimes over before discovery)
+T_END = 60.0
+ATTACK = ['--start-after-s', '1', '--until-s', '55']
+T_END_RT = 10.0                  # realtime: 10 s wall
+ATTACK_RT = ['--start-after-s', '1', '--until-s', '9']
 
 
 def _rejected_lines(logs: Path, node: str) -> list[str]:
@@ -42,10 +47,11 @@ def unattacked(tmp_path_factory, session_domain_id):
 
 @pytest.mark.parametrize('name', ['next_stamp_attacker', 'plant_sim'])
 def test_a_forged_next_step_from_another_sender_is_not_applied(tmp_path, domain_id, unattacked, name):
-    r = run_attacked_graph(tmp_path, domain_id, 'lockstep', T_END, ['--name', name, *ATTACK], attacker=ATTACKER)
+    r = run_attacked_graph(tmp_path, domain_id, 'lockstep', T_END, ['--name', name, *ATTACK], attacker=ATTACKER,
+                           wait_ready=True)
     assert r['attacker_rc'] == 0 and r['attacker'], r['attacker_stderr']
     rep = r['attacker']
-    assert rep['sent'] >= 5 * 150, rep           # every plant step from 1 s to 5 s was forged
+    assert rep['sent'] >= 6 * 50, rep            # forged sets for (at least) 50 of the plant's steps
     assert r['error'] is None, r['error']
     assert forged_recorded(r['bag']) > 0         # the recorder saw them (it records every sender)
     got = graph_digest(r['bag'])
@@ -58,8 +64,8 @@ def test_a_forged_next_step_from_another_sender_is_not_applied(tmp_path, domain_
 
 
 def test_realtime_forged_commands_never_hold_the_plant_beyond_its_watchdog(tmp_path, domain_id):
-    r = run_attacked_graph(tmp_path, domain_id, 'realtime', T_END, ['--name', 'plant_sim', *ATTACK],
-                           attacker=ATTACKER)
+    r = run_attacked_graph(tmp_path, domain_id, 'realtime', T_END_RT, ['--name', 'plant_sim', *ATTACK_RT],
+                           attacker=ATTACKER, wait_ready=True)
     assert r['attacker_rc'] == 0 and r['attacker'], r['attacker_stderr']
     assert r['error'] is None, r['error']
     assert _rejected_lines(r['logs'], 'plant_sim'), 'the plant logged no rejected forged command'

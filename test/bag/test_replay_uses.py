@@ -328,8 +328,10 @@ def test_open_loop_replay_recomputes_the_original_outputs(original, tmp_path, pr
                          str(config_path('style_recognizer.yaml')), '-p',
                          'wait_for_nodes:=ecms_controller,hev_bag_record'], 'recog')
     # --rate 1: the pace the lockstep run was recorded at (its log times), which these nodes keep up with
+    # the player takes the plant's node name (a stock node-name remap): the nodes act only on their wired publisher
     play = procs.start([script('hev_bag_play'), str(bag), '--topics', *INPUTS, '--rate', '1',
-                        '--wait-for-nodes', 'ecms_controller,style_recognizer', '--wait-subscribers', '40'], 'play')
+                        '--wait-for-nodes', 'ecms_controller,style_recognizer', '--wait-subscribers', '40',
+                        '--ros-args', '-r', '__node:=plant_sim'], 'play')
     assert _wait(play, 50, procs) == 0, procs.output(play)
     assert 'still unmatched' not in procs.output(play)
     assert f'published {5 * (N_STEPS + 1)} message(s)' in procs.output(play)

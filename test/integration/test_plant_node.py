@@ -47,7 +47,7 @@ class EngineOnlyControllerNode(Node):
     """Answers each complete input set (joined by stamp) with a TorqueCommand of the same stamp."""
 
     def __init__(self, context, vehicle):
-        super().__init__('it_engine_only_controller', context=context)
+        super().__init__('ecms_controller', context=context)     # the controller's stand-in: its real name
         self.vehicle = vehicle
         self.join = StampJoin(_INPUTS)
         self.pub = self.create_publisher(T.spec(T.TORQUE_CMD).msg_class(), T.TORQUE_CMD, qos_for(T.TORQUE_CMD))

@@ -59,7 +59,7 @@ def _qos(topic):
 def run_graph(ros, samples, **params):
     overrides = [Parameter(k, value=v) for k, v in params.items()]
     node = ros.add(StyleRecognizerNode(context=ros.context, parameter_overrides=overrides))
-    src = ros.node('style_test_source')
+    src = ros.node('plant_sim')                 # the plant's stand-in (its real node name: a trusted input)
     pubs = {t: src.create_publisher(T.spec(t).msg_class(), t, _qos(t)) for t in (T.PEDAL, T.ACCEL, T.ODOM)}
     got_est, got_lv = [], []
     src.create_subscription(T.spec(T.STYLE_ESTIMATE).msg_class(), T.STYLE_ESTIMATE,

@@ -24,6 +24,10 @@ braking commands equal a fresh controller's, traction commands deliver the deman
 
 In-process (controller lockstep and realtime) and once with the controller as a separate process (its console
 script; RSS growth and its /rosout lines checked instead of attributes).
+
+The hostile node here is the nodes' only publisher of their inputs -- a compromised plant: the nodes run with
+``trust_senders:=false`` so that every message reaches the value and stamp rules under test. (A sender that is not
+the wired publisher is refused before any of them: test_sender_trust.py.)
 """
 from __future__ import annotations
 
@@ -535,8 +539,8 @@ def test_hostile_publishers_in_process(ros, time_mode):
     t_start = time.monotonic()
     try:
         ctrl = g.add(EcmsControllerNode(context=ros.context, parameter_overrides=overrides(
-            strategy=STRATEGY, time_mode=time_mode, style_timeout_s=3.0)))
-        rec = g.add(StyleRecognizerNode(context=ros.context))
+            strategy=STRATEGY, time_mode=time_mode, style_timeout_s=3.0, trust_senders=False)))
+        rec = g.add(StyleRecognizerNode(context=ros.context, parameter_overrides=overrides(trust_senders=False)))
         mon = g.add(Watch(ros.context))
         topics = input_topics()
         subscribed = {s.topic_name for n in (ctrl, rec) for s in n.subscriptions}
@@ -694,7 +698,8 @@ def test_hostile_publishers_controller_process(ros, tmp_path):
     lim = command_limits(vehicle)
     params = dataclasses.replace(EcmsParams(), strategy=STRATEGY)
     log = open(tmp_path / 'ecms_controller.log', 'w')
-    proc = subprocess.Popen([exe, '--ros-args', '-p', f'strategy:={STRATEGY}', '-p', 'style_timeout_s:=1.0'],
+    proc = subprocess.Popen([exe, '--ros-args', '-p', f'strategy:={STRATEGY}', '-p', 'style_timeout_s:=1.0',
+                             '-p', 'trust_senders:=false'],
                             env=ros.env, stdout=log, stderr=subprocess.STDOUT)
     g = Graph(ros)
     t_start = time.monotonic()

@@ -36,7 +36,7 @@ class Rig:
         self.ctrl = ros.add(EcmsControllerNode(context=ros.context, parameter_overrides=overrides(
             strategy='aecms_style', lambda_style=LAMBDA, s0=S0, time_mode=time_mode, style_timeout_s=timeout_s,
             input_max_age_s=60.0)))
-        self.node = ros.node('fault_rig')
+        self.node = ros.node('plant_sim')           # the plant's stand-in (its real node name: a trusted input)
         self.pubs = {t: self.node.create_publisher(T.spec(t).msg_class(), t, qos_for(t))
                      for t in (T.PEDAL, T.ODOM, T.BATTERY, T.POWERTRAIN)}
         self.style = ros.node('style_recognizer')           # the recogniser's stand-in (its real node name)

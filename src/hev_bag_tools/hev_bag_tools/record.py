@@ -44,6 +44,9 @@ from .inproc import cdr_stamp_ns, contract_topics, stamp_offset
 #: steady-clock period of the chunk-age check; with the writer's 0.8 s interval a chunk is closed at most
 #: 0.9 s after its first message (loss bound on SIGKILL).
 DEFAULT_FLUSH_PERIOD_S = 0.1
+#: how often the recorder looks the graph up for publishers that are not a topic's contract publisher [s] (11
+#: look-ups of ~50 us each: 0.1 % of a core); it records their messages (it records every sender) and flags them
+SENDER_CHECK_PERIOD_S = 0.5
 
 
 #: reader-side history depth at least this: a best-effort topic (/clock, depth 1 in the contract) would otherwise
@@ -165,6 +168,12 @@ class Recorder:
             self._subs.append(node.create_subscription(msg_class, n, self._callback(cid, n, stamped),
                                                        recording_qos(qos), raw=True))
         self._timer = node.create_timer(flush_period_s, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        #: {topic: {gid hex: 'namespace/node'}}: publishers of a contract topic that are not its contract publisher
+        #: (issue 14: the graph's nodes refuse their messages; the recorder records them and flags them here, in
+        #: its log and in the bag's custom data)
+        self.unexpected_publishers: dict[str, dict[str, str]] = {}
+        self._checked_senders = -SENDER_CHECK_PERIOD_S
+        self._sender_topics = [n for n in names if n in T.TOPICS]
         self.closed = False
 
     def _problem(self, kind: str, topic: str, detail) -> None:
@@ -223,6 +232,33 @@ class Recorder:
                 self.writer.flush_if_due(self._now())
             except Exception as exc:  # noqa: BLE001 - e.g. a full disk: say so, keep receiving
                 self._problem('write', '(flush)', f'{type(exc).__name__}: {exc}')
+            now = time.monotonic()
+            if now - self._checked_senders >= SENDER_CHECK_PERIOD_S:
+                self._checked_senders = now
+                self.check_senders()
+
+    def check_senders(self) -> None:
+        """Flag the publishers of each recorded contract topic that are not its contract publisher (logged once
+        each; their messages are recorded like any other)."""
+        for topic in self._sender_topics:
+            want = T.spec(topic).publisher
+            try:
+                infos = self.node.get_publishers_info_by_topic(topic)
+            except Exception:  # noqa: BLE001 - a graph query failing at shutdown must not stop the recording
+                return
+            for i in infos:
+                if i.node_name in (want, '_NODE_NAME_UNKNOWN_'):
+                    continue
+                gid = bytes(i.endpoint_gid).hex()
+                seen = self.unexpected_publishers.setdefault(topic, {})
+                if gid not in seen and len(seen) < 100:          # bounded whatever the domain does
+                    who = f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                    seen[gid] = who
+                    try:
+                        self._log(f'{topic}: unexpected sender {who} (GID {gid}): its messages are recorded; the '
+                                  f"graph's nodes act on {topic} only from {want}")
+                    except Exception:  # noqa: BLE001 - a broken log sink must not stop the recording
+                        pass
 
     @property
     def message_count(self) -> int:
@@ -267,6 +303,9 @@ class Recorder:
         for (kind, topic), n in sorted(self.problems.items()):
             self.writer.custom_data[f'hev_bag_record.{"unreadable_stamps" if kind == "stamp" else "failed_writes"}'
                                     f'.{topic}'] = str(n)
+        for topic, seen in sorted(self.unexpected_publishers.items()):
+            self.writer.custom_data[f'hev_bag_record.unexpected_senders.{topic}'] = ', '.join(
+                f'{who} ({gid})' for gid, who in sorted(seen.items()))
         self.writer.close()
 
 

@@ -343,7 +343,8 @@ def test_open_loop_replay_recomputes_the_original_outputs(original, tmp_path, pr
         assert _wait(p, 15, procs) == 0, procs.output(p)
     counts = {t['topic_metadata']['name']: t['message_count'] for t in BagReader(new).metadata[
         'topics_with_message_count']}
-    assert counts[T.TORQUE_CMD] == counts[T.EQUIVALENCE_FACTOR] == counts[T.MODE] == N_STEPS + 1  # one per step
+    assert counts[T.TORQUE_CMD] == counts[T.EQUIVALENCE_FACTOR] == counts[T.MODE] == N_STEPS + 1, (  # one per step
+        counts, [ln[:300] for ln in procs.output(ctrl).splitlines() if 'rejected' in ln or 'graph' in ln])
     assert counts[T.STYLE_LEVEL] == counts[T.STYLE_ESTIMATE] == 18                                # one per second
     a, b = messages(bag, OUTPUTS), messages(new, OUTPUTS)
     assert [C.stamp_ns(m.header.stamp) for m in b[T.TORQUE_CMD]] == [k * STEP_NS for k in range(N_STEPS + 1)]

@@ -44,9 +44,9 @@ def test_only_the_wired_publisher_is_acted_on_and_the_rest_is_counted_and_logged
     g.add('attacker', OTHER)
     gate, lines, _ = make(g)
     assert gate.refresh() == [] and gate.pinned[TOPIC] == PLANT
-    assert gate.feed(TOPIC, PLANT, 'k0') == ['k0']
+    assert gate.feed(TOPIC, PLANT, 'k0') == [(TOPIC, 'k0')]
     assert gate.feed(TOPIC, OTHER, 'forged') == []
-    assert gate.feed(TOPIC, PLANT, 'k1') == ['k1']
+    assert gate.feed(TOPIC, PLANT, 'k1') == [(TOPIC, 'k1')]
     for _ in range(1000):                       # a flood from one sender: one graph look-up, then a dict hit
         assert gate.feed(TOPIC, OTHER, 'forged') == []
     assert gate.rejected['unexpected sender'] == 1001 and gate.accepted == 2
@@ -59,10 +59,10 @@ def test_a_later_publisher_with_the_wired_node_name_is_refused():
     g = Graph()
     g.add('plant_sim', PLANT)
     gate, lines, _ = make(g)
-    assert gate.feed(TOPIC, PLANT, 'k0') == ['k0']         # pinned on the first message
+    assert gate.feed(TOPIC, PLANT, 'k0') == [(TOPIC, 'k0')]         # pinned on the first message
     g.add('plant_sim', TWIN)                                 # the forger took the plant's name, after it
     assert gate.feed(TOPIC, TWIN, 'forged') == []
-    assert gate.feed(TOPIC, PLANT, 'k1') == ['k1']
+    assert gate.feed(TOPIC, PLANT, 'k1') == [(TOPIC, 'k1')]
     assert gate.rejected['unexpected sender (name taken)'] == 1
     assert any('rejected unexpected sender (name taken)' in ln for ln in lines)
 
@@ -78,7 +78,7 @@ def test_a_sender_the_graph_does_not_name_yet_is_held_in_order_never_lost():
     g.remove(PLANT)
     g.add('plant_sim', PLANT)
     assert gate.refresh() == [(TOPIC, 'k0'), (TOPIC, 'k1')]
-    assert gate.feed(TOPIC, PLANT, 'k2') == ['k2'] and gate.held == 0
+    assert gate.feed(TOPIC, PLANT, 'k2') == [(TOPIC, 'k2')] and gate.held == 0
 
 
 def test_held_messages_come_out_before_a_new_one_when_the_pin_happens_on_feed():
@@ -87,7 +87,7 @@ def test_held_messages_come_out_before_a_new_one_when_the_pin_happens_on_feed():
     assert gate.feed(TOPIC, PLANT, 'k0') == []
     g.add('plant_sim', PLANT)
     now[0] += 1.0
-    assert gate.feed(TOPIC, PLANT, 'k1') == ['k0', 'k1']
+    assert gate.feed(TOPIC, PLANT, 'k1') == [(TOPIC, 'k0'), (TOPIC, 'k1')]
 
 
 def test_a_held_sender_that_turns_out_to_be_another_node_is_dropped_and_counted():
@@ -110,7 +110,7 @@ def test_two_endpoints_of_the_wired_node_before_a_pin_are_held_until_one_leaves(
     g.remove(TWIN)                                           # the forger leaves: the real one is pinned
     assert gate.refresh() == [(TOPIC, 'k0')]
     now[0] += 1.0
-    assert gate.feed(TOPIC, PLANT, 'k1') == ['k1']
+    assert gate.feed(TOPIC, PLANT, 'k1') == [(TOPIC, 'k1')]
     assert gate.held == 1                                    # the twin's, until HOLD_MAX_S
     now[0] += SenderGate.HOLD_MAX_S
     assert gate.refresh() == [] and gate.held == 0 and gate.rejected['unidentified sender'] == 1
@@ -125,7 +125,7 @@ def test_a_pinned_publisher_that_left_is_replaced_by_the_next_one_of_the_wired_n
     g.add('plant_sim', TWIN)                                 # the plant restarted
     gate.refresh()
     assert gate.pinned[TOPIC] == TWIN
-    assert gate.feed(TOPIC, TWIN, 'k0') == ['k0']
+    assert gate.feed(TOPIC, TWIN, 'k0') == [(TOPIC, 'k0')]
     assert any('has left the graph' in ln for ln in lines)
 
 
@@ -139,7 +139,7 @@ def test_bounds_whatever_the_senders_do():
     gid = (0).to_bytes(16, 'little')
     for _ in range(SenderGate.MAX_HELD + 3):
         gate.feed(TOPIC, gid, 'x')
-    assert len(gate._held[(TOPIC, gid)]) == SenderGate.MAX_HELD
+    assert gate._held[(TOPIC, gid)] == SenderGate.MAX_HELD
     g.add('plant_sim', PLANT)
     for i in range(SenderGate.MAX_VERDICTS + 50):            # many distinct forgers, each named
         gid = (10_000 + i).to_bytes(16, 'little')
@@ -165,3 +165,50 @@ def test_the_wired_node_in_another_namespace_is_another_node(ns):
     g.add('plant_sim', OTHER, ns=ns)
     gate, _, _ = make(g)
     assert gate.feed(TOPIC, OTHER, 'x') == [] and gate.rejected['unexpected sender'] == 1
+
+
+ODOM = '/hev/vehicle/odom'
+
+
+def _two_topic_gate():
+    g = Graph()
+    g.eps[ODOM] = []
+    lines = []
+    now = [0.0]
+    gate = SenderGate({TOPIC: 'plant_sim', ODOM: 'plant_sim'}, '/', g, RejectionLog(lines.append, clock=lambda: now[0]),
+                      clock=lambda: now[0])
+    return g, gate, now
+
+
+def test_the_wired_node_named_endpoint_by_endpoint_still_arrives_in_the_order_it_sent():
+    """A plant whose pedal endpoint is named before its odometry endpoint: nothing of the plant overtakes its held
+    odometry message (a lockstep join acting only on the next step would drop the overtaking step)."""
+    g, gate, now = _two_topic_gate()
+    pedal, odom = b'P' * 12 + b'\x00\x00\x01\x03', b'P' * 12 + b'\x00\x00\x02\x03'
+    g.add('plant_sim', pedal)
+    g.eps[ODOM].append((SenderGate.UNKNOWN_NODE, '/', odom))
+    got = []
+    got += gate.feed(TOPIC, pedal, 'p0')            # pinned at once
+    got += gate.feed(ODOM, odom, 'o0')              # held: not named yet
+    got += gate.feed(TOPIC, pedal, 'p1')            # queued behind o0 (same participant)
+    got += gate.feed(ODOM, odom, 'o1')
+    assert got == [(TOPIC, 'p0')] and gate.held == 3
+    now[0] += 1.0
+    g.eps[ODOM] = [('plant_sim', '/', odom)]
+    assert gate.refresh() == [(ODOM, 'o0'), (TOPIC, 'p1'), (ODOM, 'o1')]
+    assert gate.feed(TOPIC, pedal, 'p2') == [(TOPIC, 'p2')] and gate.held == 0
+
+
+def test_a_sender_the_graph_never_names_holds_up_only_itself():
+    """A DDS writer with no ROS node (never named) in another participant: the plant's messages pass at once; the
+    stranger's are given up after HOLD_MAX_S."""
+    g, gate, now = _two_topic_gate()
+    g.add('plant_sim', PLANT)
+    stranger = b'S' * 16
+    g.eps[TOPIC].append((SenderGate.UNKNOWN_NODE, '/', stranger))
+    assert gate.feed(TOPIC, stranger, 'forged') == []
+    assert gate.feed(TOPIC, PLANT, 'k0') == [(TOPIC, 'k0')]
+    assert gate.feed(TOPIC, stranger, 'forged') == []
+    assert gate.feed(TOPIC, PLANT, 'k1') == [(TOPIC, 'k1')]
+    now[0] += SenderGate.HOLD_MAX_S + 1
+    assert gate.refresh() == [] and gate.held == 0 and gate.rejected['unidentified sender'] == 2

@@ -9,6 +9,7 @@ them through rclpy callbacks, the bag tools and the tests without any ROS at all
 from __future__ import annotations
 
 import time
+from collections import deque
 from typing import Callable
 
 __all__ = ['StampJoin', 'RejectionLog', 'InputJoin', 'SenderGate', 'JOIN_WHY']
@@ -347,23 +348,26 @@ class SenderGate:
     PINNED (its GID) as soon as the graph shows exactly one (``refresh``, which the node calls at start-up and on a
     timer, or the first message): from then on only that endpoint is trusted on the topic. A later publisher with the
     same node name (a forger that took the plant's name) is an ``unexpected sender (name taken)``; any other node's
-    message is an ``unexpected sender``. Both are dropped (counted in ``rejected``, logged through ``rejections``, throttled per
-    kind) and their verdict is cached, so a flood from one forger costs a dict look-up per message. A pinned endpoint
-    that has left the graph (its node restarted) is unpinned, and the next single endpoint of the expected node is
-    pinned. (Without DDS security a GID is as trustworthy as the rmw that reports it: this stops any ROS 2 program
-    on the domain, not one that forges RTPS packets.)
+    message is an ``unexpected sender``. Both are dropped (counted in ``rejected``, logged through ``rejections``,
+    throttled per kind) and their verdict is cached, so a flood from one forger costs a dict look-up per message. A
+    pinned endpoint that has left the graph (its node restarted) is unpinned, and the next single endpoint of the
+    expected node is pinned. (Without DDS security a GID is as trustworthy as the rmw that reports it: this stops
+    any ROS 2 program on the domain, not one that forges RTPS packets.)
 
-    Never a lost message of the wired publisher: a sender the graph does not name yet (its node's name is
-    discovered after its endpoints; rmw reports ``UNKNOWN_NODE`` meanwhile), or two endpoints of the expected node
-    seen before either was pinned (``ambiguous``: they cannot be told apart), are HELD, in order, and released by a
-    later ``feed``/``refresh`` once the graph decides (or dropped and counted, if the sender turns out to be
-    another node). Bounds whatever the senders do: at most ``MAX_UNKNOWN`` senders held at once with at most
-    ``MAX_HELD`` payloads each, for at most ``HOLD_MAX_S`` (beyond: dropped as ``unidentified sender``),
-    ``MAX_VERDICTS`` cached verdicts per
+    Never a lost or reordered message of the wired publisher: a sender the graph does not name yet (a node's name is
+    discovered after its endpoints, endpoint by endpoint; rmw reports ``UNKNOWN_NODE`` meanwhile), or two endpoints
+    of the expected node seen before either was pinned (they cannot be told apart), are HELD in one queue in
+    arrival order, and released by a later ``feed``/``refresh`` once the graph decides (or dropped and counted if
+    the sender is another node). While a message of a participant (``participant(gid)``: the RTPS GUID prefix, the
+    GID's first 12 bytes -- one process) is undecided, that participant's later messages queue behind it, on every
+    topic: a plant whose odometry endpoint is named after its pedal endpoint still reaches a lockstep join in the
+    order it sent (a join that acts only on the next step would otherwise drop a step). Another participant -- any
+    forger, even one the graph never names -- holds up only its own messages. Bounds whatever the senders do: at
+    most ``MAX_UNKNOWN`` senders held at once with at most ``MAX_HELD`` messages each, ``MAX_QUEUE`` queued in all,
+    for at most ``HOLD_MAX_S`` (beyond: dropped as ``unidentified sender``), ``MAX_VERDICTS`` cached verdicts per
     topic, and a held sender makes the gate look the graph up at most once per ``lookup_every_s`` per topic.
 
-    ``feed(topic, gid, payload)`` returns the payloads to act on now, in order (``[payload]`` from the wired
-    publisher, possibly after held ones of it; ``[]`` otherwise). ``refresh()`` returns ``[(topic, payload)]`` released.
+    ``feed(topic, gid, payload)`` and ``refresh()`` return ``[(topic, payload)]`` to act on now, in arrival order.
     ``lookup(topic)`` -> iterable of (node_name, node_namespace, gid bytes); ``info``: where pin/unpin lines go.
     """
 
@@ -371,18 +375,21 @@ class SenderGate:
     UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
     #: cached verdicts per topic: a forger rotating through more publishers than this only costs graph look-ups
     MAX_VERDICTS = 256
-    #: senders held at once, and payloads held per sender: 250 = 5 s of a 50 Hz topic (node names are discovered
-    #: milliseconds after the endpoints; a lockstep plant sends one message per topic and waits for the answer)
+    #: senders held at once, and messages held per sender: 250 = 5 s of a 50 Hz topic (node names are discovered
+    #: well under a second after the endpoints even on a loaded machine; a lockstep plant sends one message per
+    #: topic and waits for the answer); the whole queue (held senders and what waits behind them)
     MAX_UNKNOWN = 16
     MAX_HELD = 250
+    MAX_QUEUE = 4000
     #: a held sender still undecided after this long is given up (dropped as ``unidentified sender``): a publisher
-    #: that left before the graph named it, or a twin of the wired node that left [s of the gate's clock]
+    #: that left before the graph named it, a twin of the wired node that left, a DDS writer with no ROS node
+    #: [s of the gate's clock]
     HOLD_MAX_S = 10.0
     KINDS = ('unexpected sender', 'unexpected sender (name taken)', 'unidentified sender')
 
     def __init__(self, expected: dict, namespace: str, lookup: Callable, rejections: 'RejectionLog',
                  info: Callable[[str], object] | None = None, clock: Callable[[], float] = time.monotonic,
-                 lookup_every_s: float = 0.005):
+                 lookup_every_s: float = 0.005, participant: Callable[[bytes], bytes] = lambda gid: gid[:12]):
         self.expected = dict(expected)
         self.namespace = namespace
         self._lookup = lookup
@@ -390,9 +397,11 @@ class SenderGate:
         self._info = info
         self._clock = clock
         self.lookup_every_s = float(lookup_every_s)
+        self._participant = participant
         self.pinned: dict[str, bytes] = {}                              # topic -> GID of the trusted endpoint
         self._verdicts: dict[str, dict] = {t: {} for t in self.expected}   # topic -> {gid: (kind, who)}
-        self._held: dict[tuple, list] = {}                              # (topic, gid) -> payloads, in order
+        self._queue: deque = deque()                                    # [topic, gid, payload] in arrival order
+        self._held: dict[tuple, int] = {}                               # (topic, gid) undecided -> messages queued
         self._held_since: dict[tuple, float] = {}                       # (topic, gid) -> clock when first held
         self._last_lookup: dict[str, float] = {}
         self.accepted = 0
@@ -405,67 +414,97 @@ class SenderGate:
 
     @property
     def held(self) -> int:
-        """Payloads held for senders not decided yet."""
-        return sum(len(v) for v in self._held.values())
+        """Messages queued (of senders not decided yet, and behind them)."""
+        return len(self._queue)
 
     @property
     def all_pinned(self) -> bool:
         return len(self.pinned) == len(self.expected)
 
     def feed(self, topic: str, gid: bytes, payload) -> list:
-        if self.pinned.get(topic) == gid:                 # the hot path: the wired publisher
-            if self._held and (topic, gid) in self._held:
-                out = self._held.pop((topic, gid))
-                self._held_since.pop((topic, gid), None)
-                out.append(payload)
-                self.accepted += len(out)
-                return out
+        if not self._queue and self.pinned.get(topic) == gid:     # the hot path: the wired publisher
             self.accepted += 1
-            return [payload]
-        v = self._verdicts[topic].get(gid)
+            return [(topic, payload)]
+        v = self._known(topic, gid)
         if v is None:
-            key = (topic, gid)
-            v = self._decide(topic, gid, force=key not in self._held)
-            if v is None:
-                return self._hold(topic, gid, payload)
-            self._held_since.pop(key, None)
-            if v[0] == 'trusted':
-                out = self._held.pop(key, [])
-                out.append(payload)
-                self.accepted += len(out)
-                return out
-            held = self._held.pop(key, [])
-            self._reject(v[0], topic, gid, v[1], len(held) + 1)
+            v = self._decide(topic, gid, force=(topic, gid) not in self._held)
+        if v is not None and v[0] != 'trusted':
+            self._reject(v[0], topic, gid, v[1])
             return []
-        self._reject(v[0], topic, gid, v[1])
-        return []
+        if v is not None and not self._queue:
+            self.accepted += 1
+            return [(topic, payload)]
+        key = (topic, gid)
+        if v is None:
+            n = self._held.get(key)
+            if n is None and len(self._held) >= self.MAX_UNKNOWN or (n or 0) >= self.MAX_HELD \
+                    or len(self._queue) >= self.MAX_QUEUE:
+                self._reject('unidentified sender', topic, gid, 'a publisher the graph does not name yet (held: '
+                             f'{len(self._queue)} messages of {len(self._held)} senders, the bound)')
+                return self._drain()
+            if n is None:
+                self._held_since[key] = self._clock()
+            self._held[key] = (n or 0) + 1
+        elif len(self._queue) >= self.MAX_QUEUE:
+            self._reject('unidentified sender', topic, gid, f'the wired publisher, behind {len(self._queue)} held '
+                         'messages (the bound)')
+            return self._drain()
+        self._queue.append((topic, gid, payload))
+        return self._drain()
 
     def refresh(self) -> list:
         """Look the graph up for every topic: unpin endpoints that left, pin the expected node's single endpoint,
-        decide held senders. Returns [(topic, payload)] released (the wired publisher's held messages, in order)."""
-        out = []
+        decide held senders (give up those held longer than HOLD_MAX_S). Returns [(topic, payload)] released."""
+        now = self._clock()
         for topic in self.expected:
             eps = self._endpoints(topic)
             self._repin(topic, eps)
             for key in [k for k in self._held if k[0] == topic]:
-                v = self._verdict(topic, key[1], eps)
-                if v is None:
-                    if self._clock() - self._held_since[key] > self.HOLD_MAX_S:
-                        held = self._held.pop(key)
-                        del self._held_since[key]
-                        self._reject('unidentified sender', topic, key[1], 'a publisher the graph did not name '
-                                     f'within {self.HOLD_MAX_S:g} s', len(held))
-                    continue
-                self._held_since.pop(key, None)
-                held = self._held.pop(key)
-                if v[0] == 'trusted':
-                    self.accepted += len(held)
-                    out.extend((topic, p) for p in held)
-                else:
-                    self._reject(v[0], topic, key[1], v[1], len(held))
+                if self._verdict(topic, key[1], eps) is None and now - self._held_since[key] > self.HOLD_MAX_S:
+                    self._verdicts[topic][key[1]] = ('unidentified sender', f'a publisher the graph did not name '
+                                                     f'within {self.HOLD_MAX_S:g} s')
+        out = self._drain()
+        # a given-up sender is judged again if it comes back once the graph names it
+        for topic, cache in self._verdicts.items():
+            for g in [g for g, v in cache.items() if v[0] == 'unidentified sender']:
+                del cache[g]
         return out
 
     # ------------------------------------------------------------------ internals
+    def _known(self, topic, gid):
+        if self.pinned.get(topic) == gid:
+            return ('trusted', None)
+        return self._verdicts[topic].get(gid)
+
+    def _drain(self) -> list:
+        """Release the queue's decided messages in arrival order; a participant with an undecided message keeps
+        its later ones queued."""
+        out, keep, blocked, dropped = [], deque(), set(), {}
+        participant = self._participant
+        for entry in self._queue:
+            topic, gid, payload = entry
+            v = self._known(topic, gid)
+            if v is None:
+                blocked.add(participant(gid))
+                keep.append(entry)
+                continue
+            key = (topic, gid)
+            if key in self._held:                 # decided: no longer a held sender (bounds count undecided ones)
+                del self._held[key]
+                del self._held_since[key]
+            if v[0] != 'trusted':
+                d = dropped.setdefault((v[0], topic, gid), [v[1], 0])
+                d[1] += 1
+            elif participant(gid) in blocked:
+                keep.append(entry)
+            else:
+                out.append((topic, payload))
+        self._queue = keep
+        self.accepted += len(out)
+        for (kind, topic, gid), (who, n) in dropped.items():
+            self._reject(kind, topic, gid, who, n)
+        return out
+
     def _endpoints(self, topic):
         self._last_lookup[topic] = self._clock()
         return [(name, ns, bytes(g)) for name, ns, g in self._lookup(topic)]
@@ -492,8 +531,9 @@ class SenderGate:
 
     def _verdict(self, topic, gid, eps):
         """(kind, who) of ``gid`` on ``topic`` given the endpoints ``eps`` (cached once final); None: undecided."""
-        if self.pinned.get(topic) == gid:
-            return ('trusted', None)
+        v = self._known(topic, gid)
+        if v is not None:
+            return v
         node = next(((name, ns) for name, ns, g in eps if g == gid), None)
         if node is None or node[0] == self.UNKNOWN_NODE:
             return None                                   # the graph does not name it yet
@@ -501,9 +541,10 @@ class SenderGate:
         if node != want:
             v = ('unexpected sender', self._who(*node))
         elif topic in self.pinned:
-            v = ('unexpected sender (name taken)', f'{self._who(*node)} (another publisher with the name of the wired one)')
+            v = ('unexpected sender (name taken)', f'{self._who(*node)} (another publisher with the name of the wired '
+                 'one)')
         else:
-            return None                                   # two endpoints of the expected node: ambiguous, held
+            return None                                   # two endpoints of the expected node: held until one leaves
         cache = self._verdicts[topic]
         cache[gid] = v
         if len(cache) > self.MAX_VERDICTS:
@@ -517,18 +558,6 @@ class SenderGate:
         eps = self._endpoints(topic)
         self._repin(topic, eps)
         return self._verdict(topic, gid, eps)
-
-    def _hold(self, topic, gid, payload) -> list:
-        held = self._held.get((topic, gid))
-        if held is None and len(self._held) >= self.MAX_UNKNOWN or held is not None and len(held) >= self.MAX_HELD:
-            self._reject('unidentified sender', topic, gid, 'a publisher the graph does not name yet (held: '
-                         f'{self.held} messages of {len(self._held)} senders, the bound)')
-            return []
-        if held is None:
-            held = self._held[(topic, gid)] = []
-            self._held_since[(topic, gid)] = self._clock()
-        held.append(payload)
-        return []
 
     def _reject(self, kind, topic, gid, who, n=1):
         self.rejected[kind] += n

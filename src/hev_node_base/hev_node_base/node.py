@@ -171,11 +171,14 @@ class HevNode(Node):
             self.create_timer(self.GATE_TICK_S, self._gate_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         s = T.spec(topic)
         self.gate.expect(topic, s.publisher)
-        feed = self.gate.feed
+        feed, trusted = self.gate.feed, self._trusted
 
         def on_message(raw, gid):
-            for p in feed(topic, gid, raw):
-                on_raw(p)
+            for t, p in feed(topic, gid, raw):       # (held messages of other topics may come out too, in order)
+                if t == topic:
+                    on_raw(p)
+                else:
+                    trusted[t][1](p)
         sub = sender_subscription(self, topic, s.msg_class(), Q.PROFILES[s.qos], on_message)
         self.add_waitable(sub)
         self._trusted[topic] = (sub, on_raw)

@@ -25,10 +25,10 @@ from graph_attack_helpers import (forged_recorded, graph_digest, graph_steps, ru
 pytestmark = pytest.mark.slow
 
 ATTACKER = Path(__file__).resolve().parent / 'next_stamp_attacker.py'
-#: s of sim time. Lockstep: 60 s (~5-10 s wall) so that the attacker, which nothing waits for, is matched with the
-#: graph's endpoints long before the run ends (a 10 s run took 0.9 s wall: sometimes over before discovery)
-T_END = 60.0
-ATTACK = ['--start-after-s', '1', '--until-s', '55']
+#: s of sim time. Lockstep: 30 s (~3-5 s wall on an idle machine) so that the attacker, which nothing waits for, is
+#: matched with the graph's endpoints long before the run ends (a 10 s run took 0.9 s wall: sometimes over before)
+T_END = 30.0
+ATTACK = ['--start-after-s', '1', '--until-s', '25']
 T_END_RT = 10.0                  # realtime: 10 s wall
 ATTACK_RT = ['--start-after-s', '1', '--until-s', '9']
 

@@ -317,7 +317,7 @@ def run_node(factory: Callable[..., HevNode], args=None) -> int:
         elif node is None:
             raise KeyboardInterrupt
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
+    node = executor = None
     code = 0
     try:
         node = factory()
@@ -341,6 +341,11 @@ def run_node(factory: Callable[..., HevNode], args=None) -> int:
         code = 2
     finally:
         if node is not None:
+            if executor is not None:
+                try:      # the executor lets go of the node's entities (the sender subscriptions' rcl callbacks)
+                    executor.remove_node(node)
+                except Exception:  # noqa: BLE001 - a failing clean-up must not hide the exit code
+                    pass
             node.destroy_node()
         rclpy.try_shutdown()
         for s, h in old.items():

@@ -268,8 +268,11 @@ def _make_class():
 
         def __del__(self):
             buf = getattr(self, '_buf', None)
-            if buf is not None and buf.buffer:
-                self._nat.rcutils.rcutils_uint8_array_fini(ctypes.byref(buf))
+            try:
+                if buf is not None and buf.buffer:
+                    self._nat.rcutils.rcutils_uint8_array_fini(ctypes.byref(buf))
+            except Exception:  # noqa: BLE001 - at interpreter exit the library may be gone: nothing to free then
+                pass
 
     return _SenderSubscription
 

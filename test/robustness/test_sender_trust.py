@@ -53,14 +53,14 @@ def test_a_forged_next_step_from_another_sender_is_not_applied(tmp_path, domain_
     rep = r['attacker']
     assert rep['sent'] >= 6 * 50, rep            # forged sets for (at least) 50 of the plant's steps
     assert r['error'] is None, r['error']
-    assert forged_recorded(r['bag']) > 0         # the recorder saw them (it records every sender) and flags them
-    import yaml
-    custom = yaml.safe_load((r['bag'] / 'metadata.yaml').read_text())['rosbag2_bagfile_information']['custom_data']
-    flagged = {k: v for k, v in custom.items() if k.startswith('hev_bag_record.unexpected_senders.')}
-    assert f'/{name}' in flagged.get('hev_bag_record.unexpected_senders./hev/ecms/torque_cmd', ''), custom
+    assert forged_recorded(r['bag']) > 0         # the recorder saw them (it records every sender)
     got = graph_digest(r['bag'])
     differ = [t for t in unattacked if got.get(t) != unattacked[t]]
     assert not differ, f'the forged values were applied: {differ} differ from the unattacked run'
+    import yaml                                  # ... and flags the unexpected sender
+    custom = yaml.safe_load((r['bag'] / 'metadata.yaml').read_text())['rosbag2_bagfile_information']['custom_data']
+    flagged = {k: v for k, v in custom.items() if k.startswith('hev_bag_record.unexpected_senders.')}
+    assert f'/{name}' in flagged.get('hev_bag_record.unexpected_senders./hev/ecms/torque_cmd', ''), custom
     steps = graph_steps(r['bag'])
     assert unanswered(steps) == []
     for node in ('ecms_controller', 'style_recognizer', 'plant_sim'):

@@ -38,6 +38,18 @@ styles:
     oscillation_decel_mps2: 0.0
     following_variation_m: 0.0
     anticipation_s: 0.0
+    # keeping up (driver.py, step 2c): the comfort caps above hold until the calm driver has fallen this far behind
+    # his desired gap s0 + v T; 170 m is just above the largest such lag any shipped driver reaches on the CCBC
+    # (moderate-1, train-moderate-a/b: ~160-170 m beyond a 4 m + 2 s gap), so the CCBC drives that the paper's
+    # Table III was fitted on stay bit-identical (checked), and on the faster cycles (arterial, commuter, CSHVR,
+    # WVU) the lag stays bounded (docs/modelling.md, results/driver_tracking.md)
+    keep_up_gap_m: 170.0
+    keep_up_ramp_m: 30.0         # the caps reach the envelope 30 m further behind (continuous: no pedal jump)
+    keep_up_accel_mps2: 1.5      # envelope: presses like an average driver (IDM a 1-1.5 m/s^2 for cars) ...
+    keep_up_throttle: 1.0        # ... up to the floor; at 60-90 km/h the bus then gives 0.2-0.5 m/s^2 at most
+    speed_over_traffic: 1.3      # free-road wish >= 1.3 x the cycle's top speed (80 km/h = 1.33 x the CCBC's 60):
+                                 # on the 88 / 98 km/h commuter and WVU interstate cycles a calm driver still
+                                 # goes with the traffic
   aggressive:
     # an aggressive driver: hard acceleration and late, hard braking, short headway, quick stabby pedals
     max_accel_mps2: 2.0          # more than the bus can do at most speeds -> pedal often near the floor
@@ -76,6 +88,8 @@ styles:
                                  # keeps the wide aggressive throttle/acceleration distributions of Fig. 10
     following_variation_m: 12.0  # gap band above the safety distance s0 + v T (W99 CC2 = 4 m for an average driver)
     anticipation_s: 2.0          # the gap error is judged 2 s ahead on the closing speed (keeps the cycle bounded)
+    speed_over_traffic: 1.3      # free-road wish >= 1.3 x the cycle's top speed (90 km/h on the CCBC; 127 km/h
+                                 # on the WVU interstate cycle, where 90 km/h would leave it 550 m behind)
 
 defaults:
   hold_brake: 0.3                # brake pedal held at standstill (holds the bus; eases off when driving off)
@@ -84,6 +98,9 @@ defaults:
   min_gap_m: 0.5                 # floor of the perceived gap inside the IDM (numerics only)
   moving_speed_mps: 0.1          # the style schedule's clock runs while the bus is faster than this
   accel_perception_tau_s: 0.4    # the driver feels the acceleration with a ~0.4 s lag (PI input)
+  emergency_ttc_s: 1.5            # full braking below 1.5 s time to collision (driver.py, step 2d): the usual
+                                 # threshold of forward-collision warnings (1.5-2.5 s); never reached on the CCBC
+  emergency_pedal_rate_per_s: 5.0  # 0 -> full brake in 0.2 s: a human's emergency application, not the style's
 
 drivers:
   # --- the paper's five evaluation drivers (Tables III-V): shares of MOVING time

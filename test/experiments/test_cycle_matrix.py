@@ -18,50 +18,18 @@ every CI run, so the default ``--matrix quick`` runs 33 cells that cover every d
 ``matrix_cells``). The runs go to a process pool over every core, longest first, with the vehicle, style model and
 cycles loaded once per worker. Marked ``slow``: deselect with ``-m "not slow"``.
 """
-import math
 import os
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 
 import pytest
 
 from hev_ecms_controller.registry import BUILTIN
+from hev_experiments.tracking import STATED_LAG_M, one_run, run_cells, tracking_markdown  # noqa: F401
 
 #: the bus must end within 25 m of the cycle's end: the driver stops behind the lead vehicle at its standstill
 #: gap (IDM s0 + the bus length is not modelled: positions are of the front), ~2-5 m in the shipped drivers;
 #: 25 m is well under one bus stop's spacing and far below the shortfall of a driver who fell behind the cycle
 END_GAP_M = 25.0
-_RES = {}
-
-
-def _resources(cycle):
-    if not _RES:
-        from hev_powertrain.config import load_vehicle
-        from hev_style_recognizer import model_io
-        from hev_style_recognizer.defaults import default_model_path
-        _RES['vehicle'] = load_vehicle()
-        _RES['model'] = model_io.load(default_model_path())
-    if cycle not in _RES:
-        from hev_plant_sim.cycle import load_cycle
-        _RES[cycle] = load_cycle(cycle)
-    return _RES['vehicle'], _RES['model'], _RES[cycle]
-
-
-def one_run(driver, cycle, strategy):
-    """(driver, cycle, strategy, result dict): 'error' (the plant's or any exception's message) or the figures."""
-    from hev_experiments.offline import RunSpec, run_offline
-    vehicle, model, cyc = _resources(cycle)
-    try:
-        r = run_offline(RunSpec(driver=driver, strategy=strategy, cycle=cycle), vehicle=vehicle, model=model,
-                        cycle=cyc)
-    except Exception as exc:       # noqa: BLE001 -- reported per cell, with its message
-        return driver, cycle, strategy, {'error': f'{type(exc).__name__}: {" ".join(str(exc).split())}'}
-    s, soc = r.summary, r.trace['soc']
-    return driver, cycle, strategy, {
-        't_s': s['t_s'], 'duration_s': cyc.duration, 'soc_min': float(soc.min()), 'soc_max': float(soc.max()),
-        'soc_final': s['soc'], 'end_gap_m': s['cycle_distance_m'] - s['distance_m'], 'collisions': 0
-        if s['min_gap_m'] > 0 else 1, 'min_gap_m': s['min_gap_m'], 'fuel_g': s['fuel_g'],
-        'window': (vehicle.battery.soc_min, vehicle.battery.soc_max)}
+TRACKING_TABLE = os.path.join(os.path.dirname(__file__), '..', '..', 'results', 'driver_tracking.md')
 
 
 #: (driver, cycle) pairs whose bus does not drive the whole cycle, measured on the calibrated default bus and drivers
@@ -108,9 +76,12 @@ def incomplete(res):
 
 
 def did_not_drive_the_cycle(res):
-    """'short' / 'collision' / '' (drove it): the end-position and no-collision check."""
+    """'collision' / 'lag' / 'short' / '' (drove it): no collision, never further behind the lead than the stated
+    lag, and at the end within END_GAP_M of the cycle's end."""
     if res['min_gap_m'] <= 0:
         return 'collision'
+    if res['max_gap_m'] > STATED_LAG_M:
+        return 'lag'
     return 'short' if abs(res['end_gap_m']) > END_GAP_M else ''
 
 
@@ -162,8 +133,7 @@ def matrix_cells(which, drivers, cycles, strategies):
     both styles hit most of the known limits)."""
     if which == 'full':
         return [(d, c, s) for d in drivers for c in cycles for s in strategies]
-    cells = [(d, 'ccbc', 'ecms') for d in drivers]
-    cells += [('moderate-2', c, 'ecms') for c in cycles if c != 'ccbc']
+    cells = [(d, c, 'ecms') for d in drivers for c in cycles]
     cells += [('aggressive-1', c, 'aecms_style') for c in cycles]
     return cells
 
@@ -186,12 +156,18 @@ def test_every_driver_completes_every_bus_cycle(request):
             json.dump([dict(driver=d, cycle=c, strategy=s, **r) for (d, c, s), r in sorted(results.items())], fh,
                       indent=1)
     check_matrix(results)
+    # the docs' tracking table (results/driver_tracking.md, hev-driver-tracking) is this matrix's ecms cells
+    ecms = {k: r for k, r in results.items() if k[2] == 'ecms'}
+    if len(ecms) == len(drivers) * len(cycles):
+        with open(TRACKING_TABLE) as fh:
+            assert fh.read() == tracking_markdown(results), (
+                'results/driver_tracking.md is stale: hev-driver-tracking --markdown results/driver_tracking.md')
 
 
 def test_the_matrix_check_itself():
     """check_matrix on synthetic results (cheap): the known limits pass, anything else fails."""
     ok = {'t_s': 100.0, 'duration_s': 100.0, 'soc_min': 0.5, 'soc_max': 0.6, 'window': (0.3, 0.9),
-          'end_gap_m': 2.0, 'min_gap_m': 2.5}
+          'end_gap_m': 2.0, 'min_gap_m': 2.5, 'max_gap_m': 120.0}
     pairs = set(KNOWN_DRIVER_LIMITS) | {('moderate-2', 'ccbc')}
     res = {}
     for d, c in pairs:
@@ -204,7 +180,8 @@ def test_the_matrix_check_itself():
     check_matrix(res)
     for bad, msg in ((dict(ok, soc_min=0.29), 'outside'), (dict(ok, t_s=50.0), 'ended at'),
                      ({'error': 'BatteryLimitError: SoC left the window'}, 'BatteryLimitError'),
-                     (dict(ok, end_gap_m=40.0), 'changed'), (dict(ok, min_gap_m=0.0), 'changed')):
+                     (dict(ok, end_gap_m=40.0), 'changed'), (dict(ok, min_gap_m=0.0), 'changed'),
+                     (dict(ok, max_gap_m=STATED_LAG_M + 1.0), 'changed')):
         with pytest.raises(AssertionError, match=msg):
             check_matrix({**res, ('moderate-2', 'ccbc', 'ecms'): bad})
     fixed = {**res, **{('moderate-3', 'arterial', s): ok for s in BUILTIN}}      # a listed pair that now passes

@@ -53,6 +53,19 @@ Per 50 Hz sample the driver
    harder launches, later and harder braking -- the aggressive samples of the paper's Fig. 10.  The
    lagged PI of step 3 adds the over-reaction: every switch overshoots for a moment;
 
+2c. **keeping up** (styles with ``keep_up_gap_m`` > 0, i.e. the moderate one): the style's comfort caps
+   (``max_accel_mps2`` as the IDM's ``a``, ``max_throttle``) hold while the driver's lag, the perceived gap
+   beyond his desired gap, ``s - (s0 + v T)``, stays within ``keep_up_gap_m``; beyond it they rise linearly
+   over ``keep_up_ramp_m`` to the style's envelope (``keep_up_accel_mps2``, ``keep_up_throttle``): a calm
+   driver who sees the traffic pull away presses harder rather than fall further behind.  The free-road
+   wish is ``v0 = max(desired_speed_mps, speed_over_traffic x the cycle's top speed)``: a driver does not
+   cruise slower than the traffic he follows;
+
+2d. **emergency braking**: when the perceived gap would be gone within ``emergency_ttc_s`` at the
+   perceived closing speed (time to collision ``s / dv``), the driver leaves the throttle and presses the
+   brake fully at ``emergency_pedal_rate_per_s``, whatever the style's comfort limits and pedal rates --
+   e.g. after a switch to the calm style (slow pedals, late perception) while closing in fast;
+
 3. **turns it into pedals** (0..1): feedforward through the driver's internal model of the bus
    (:class:`VehicleFeel`: road-load deceleration, full-throttle acceleration, the pedal map's
    dead band and the full-brake deceleration at the current speed, i.e. an approximate inverse of
@@ -121,6 +134,12 @@ class DriverStyle:
     oscillation_decel_mps2: float = 0.0   # opening: decelerate this much more than the perceived lead
     following_variation_m: float = 0.0    # width of the gap band (hysteresis of the action points) [m]
     anticipation_s: float = 0.0           # look-ahead of the gap error on the closing speed [s]
+    # keeping up (module docstring, step 2c); keep_up_gap_m = 0: off
+    keep_up_gap_m: float = 0.0            # lag beyond the desired gap s0 + v T the driver tolerates [m]
+    keep_up_ramp_m: float = 1.0           # further lag over which the caps rise to the envelope below [m]
+    keep_up_accel_mps2: float = 0.0       # IDM a at full keeping-up pressure (<= max_accel_mps2: no change)
+    keep_up_throttle: float = 0.0         # throttle cap at full keeping-up pressure (<= max_throttle: no change)
+    speed_over_traffic: float = 0.0       # free-road wish at least this x the cycle's top speed (0: off)
 
     @property
     def label(self) -> int:
@@ -313,7 +332,8 @@ class Driver:
 
     def __init__(self, name, styles, schedule, seed, *, initial_gap_m=None, hold_brake=0.3,
                  standstill_speed_mps=0.1, integrator_limit_mps2=1.0, min_gap_m=0.5,
-                 moving_speed_mps=0.1, accel_perception_tau_s=0.4, source=None):
+                 moving_speed_mps=0.1, accel_perception_tau_s=0.4, emergency_ttc_s=0.0,
+                 emergency_pedal_rate_per_s=5.0, source=None):
         self.name = str(name)
         self.styles = dict(styles)         # style name -> DriverStyle
         self.schedule = schedule
@@ -325,6 +345,8 @@ class Driver:
         self.min_gap_m = float(min_gap_m)    # floor of the perceived gap in the IDM (avoids s -> 0)
         self.moving_speed_mps = float(moving_speed_mps)  # the moving clock runs above this speed
         self.accel_tau_s = float(accel_perception_tau_s)  # lag of the felt acceleration (PI input)
+        self.emergency_ttc_s = float(emergency_ttc_s)      # full braking below this time to collision (0: off)
+        self.emergency_pedal_rate = float(emergency_pedal_rate_per_s)  # pedal travel per second in an emergency
         self.source = source
         self._ready = False
 
@@ -359,6 +381,9 @@ class Driver:
         self._buf_x = [gap0] * self._buf_n
         self._buf_v = [self._lead_v[0]] * self._buf_n
         self._delay = {s.name: int(round(s.reaction_s / self.dt)) for s in self.styles.values()}
+        # free-road wish (IDM v0): the style's, or at least speed_over_traffic x the fastest the traffic goes
+        v_top = max(self._lead_v)
+        self._v0 = {s.name: max(s.desired_speed_mps, s.speed_over_traffic * v_top) for s in self.styles.values()}
         self._phi = {s.name: math.exp(-self.dt / s.noise_tau_s) for s in self.styles.values()}
         self._k = 0
         self._moving_clock = 0.0
@@ -428,14 +453,26 @@ class Driver:
         s = xp - x
         if s < self.min_gap_m:
             s = self.min_gap_m
-        # --- IDM desired acceleration
+        # --- keeping up (step 2c): past a tolerated lag the comfort caps rise towards the style's envelope
         am = st.max_accel_mps2
+        mt = st.max_throttle
+        if st.keep_up_gap_m > 0.0:
+            lag = s - st.standstill_gap_m - v * st.time_headway_s - st.keep_up_gap_m
+            if lag > 0.0:
+                w = lag / st.keep_up_ramp_m
+                if w > 1.0:
+                    w = 1.0
+                if st.keep_up_accel_mps2 > am:
+                    am += w * (st.keep_up_accel_mps2 - am)
+                if st.keep_up_throttle > mt:
+                    mt += w * (st.keep_up_throttle - mt)
+        # --- IDM desired acceleration
         dv = v - vp
         s_star = v * st.time_headway_s + v * dv / (2.0 * math.sqrt(am * st.comfort_decel_mps2))
         if s_star < 0.0:
             s_star = 0.0
         s_star += st.standstill_gap_m
-        r = v / st.desired_speed_mps
+        r = v / self._v0[st.name]
         r2 = r * r
         q = s_star / s
         a_des = am * (1.0 - r2 * r2 - q * q)
@@ -479,6 +516,8 @@ class Driver:
                     a_des = -st.max_decel_mps2
         else:
             self._surge = 0
+        # --- emergency braking (step 2d): closing so fast that the perceived gap is gone within emergency_ttc_s
+        emergency = dv > 0.0 and s < dv * self.emergency_ttc_s
         # --- pedal controller: feedforward (internal model) + PI on the acceleration error
         feel = self.feel
         # the driver feels the acceleration through a first-order lag (vestibular/visual, not 50 Hz)
@@ -487,7 +526,11 @@ class Driver:
         z = self._normal()
         phi = self._phi[st.name]
         self._noise = self._noise * phi + st.noise_std * math.sqrt(1.0 - phi * phi) * z
-        if v < self.standstill_speed_mps and a_des <= 0.05:
+        if emergency:
+            # off the throttle and onto the brake at once, whatever the style's comfort (no PI, no noise)
+            a_des = -feel.a_full_brake
+            thr_t, brk_t = 0.0, 1.0
+        elif v < self.standstill_speed_mps and a_des <= 0.05:
             # standing and not asked to drive off: hold the brake, forget the integrator
             thr_t, brk_t = 0.0, self.hold_brake
             self._integ = 0.0
@@ -499,7 +542,7 @@ class Driver:
             if a_cmd >= 0.0:
                 thr_t = st.pedal_gain * feel.throttle_for(a_cmd, v)
                 brk_t = 0.0
-                if thr_t >= st.max_throttle and e > 0.0:
+                if thr_t >= mt and e > 0.0:
                     integ = self._integ  # anti-windup: pedal on the floor
             else:
                 thr_t = 0.0
@@ -511,7 +554,6 @@ class Driver:
                 thr_t += self._noise
             elif brk_t > 0.0:
                 brk_t += self._noise
-        mt = st.max_throttle
         thr_t = 0.0 if thr_t < 0.0 else (mt if thr_t > mt else thr_t)
         brk_t = 0.0 if brk_t < 0.0 else (1.0 if brk_t > 1.0 else brk_t)
         # --- pedal travel: rate limits, one foot
@@ -522,8 +564,11 @@ class Driver:
         if thr_t > 0.0 and brk > 0.0:
             brk_t = 0.0
             thr_t = 0.0 if thr <= 0.0 else thr_t
-        step_t = st.throttle_rate_per_s * dt
-        step_b = st.brake_rate_per_s * dt
+        if emergency:
+            step_t = step_b = self.emergency_pedal_rate * dt
+        else:
+            step_t = st.throttle_rate_per_s * dt
+            step_b = st.brake_rate_per_s * dt
         dthr = thr_t - thr
         thr = thr_t if -step_t <= dthr <= step_t else (thr + step_t if dthr > 0.0 else thr - step_t)
         dbrk = brk_t - brk

@@ -68,6 +68,11 @@ _STYLE_RANGES = {
     'oscillation_decel_mps2': (0.0, 8.0, True),
     'following_variation_m': (0.0, 50.0, True),
     'anticipation_s': (0.0, 10.0, True),
+    'keep_up_gap_m': (0.0, 1000.0, True),
+    'keep_up_ramp_m': (0.1, 1000.0, False),
+    'keep_up_accel_mps2': (0.0, 5.0, True),
+    'keep_up_throttle': (0.0, 1.0, True),
+    'speed_over_traffic': (0.0, 3.0, True),
 }
 _DEFAULT_RANGES = {
     'hold_brake': (0.0, 1.0, True),
@@ -76,6 +81,8 @@ _DEFAULT_RANGES = {
     'min_gap_m': (0.01, 10.0, False),
     'moving_speed_mps': (0.0, 2.0, True),
     'accel_perception_tau_s': (0.0, 5.0, True),
+    'emergency_ttc_s': (0.0, 10.0, True),
+    'emergency_pedal_rate_per_s': (0.1, 50.0, False),
     'initial_gap_m': (0.5, 100.0, False),
 }
 

@@ -78,6 +78,9 @@ class PlantLoop:
         self.capacity_ah = float(vehicle.battery.capacity_ah)
         self.collisions = 0
         self.min_gap = math.inf
+        self.max_gap = -math.inf   # largest distance behind the lead vehicle (following gap included) [m]
+        self._dv2 = 0.0            # sum of (bus - lead speed)^2 over the observed steps [m^2/s^2]
+        self._n_obs = 0
 
     @property
     def done(self) -> bool:
@@ -98,6 +101,11 @@ class PlantLoop:
         gap = d.lead_position - st.distance
         if gap < self.min_gap:
             self.min_gap = gap
+        if gap > self.max_gap:
+            self.max_gap = gap
+        dv = st.speed - d.lead_speed
+        self._dv2 += dv * dv
+        self._n_obs += 1
         if gap <= 0.0:
             self.collisions += 1
         stamp = self.stamp_ns
@@ -150,4 +158,5 @@ class PlantLoop:
                 'soc': st.soc, 'fuel_g': last.fuel_g if last else 0.0,
                 'mech_brake_energy_j': last.mech_brake_energy if last else 0.0,
                 'engine_starts': last.engine_starts if last else 0, 'min_gap_m': self.min_gap,
+                'max_gap_m': self.max_gap, 'speed_rms_kmh': 3.6 * math.sqrt(self._dv2 / max(1, self._n_obs)),
                 'clip_counts': {k: v for k, v in self.plant.clip_counts.items() if v}}

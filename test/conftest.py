@@ -34,7 +34,7 @@ def pytest_addoption(parser):
     parser.addoption('--ros-domain-id', type=int, default=None,
                      help='first ROS_DOMAIN_ID the tests use (default: derived from the pid)')
     parser.addoption('--matrix', choices=('quick', 'full'), default='quick',
-                     help='cells of test/experiments/test_cycle_matrix.py: quick (33 runs, the default) or full (every '
+                     help='cells of test/experiments/test_cycle_matrix.py: quick (120 runs, the default) or full (every '
                           'driver x cycle x built-in strategy, 432 runs, ~45 min of CPU)')
     parser.addoption('--matrix-report', default=None, metavar='FILE',
                      help='write every cell of the cycle matrix (JSON) to FILE')

@@ -4,19 +4,20 @@
 a BatteryLimitError when the SoC leaves the battery window) and the SoC stays inside the battery's window
 [soc_min, soc_max] at every step. Every run must.
 
-Also checked, strictly: that the bus *drove* the cycle — at the end it is within ``END_GAP_M`` of the lead
-vehicle's final position (the driver catches up at the final stop) and it never ran into the lead vehicle. Ten
-driver x cycle pairs do not, nine under every strategy alike (same pedals, same trajectory), one only under
-AECMS-style (at full throttle the trajectory depends on what the battery may still give), because of the driver
-model (issue 18 reworks it): they are listed in ``KNOWN_DRIVER_LIMITS`` with the measured reason, and the test
-asserts that exactly these fail that check — a new failure fails the test, and so does a listed pair that starts
+Also checked, strictly: that the bus *drove* the cycle -- it never ran into the lead vehicle, it was never further
+behind the lead than the stated lag (``hev_experiments.tracking.STATED_LAG_M``, issue 18), and at the end it is
+within ``END_GAP_M`` of the lead vehicle's final position (the driver catches up at the final stop). The pairs that
+do not, because of the driver model, are listed in ``KNOWN_DRIVER_LIMITS`` with the measured reason, and the test
+asserts that exactly these fail that check -- a new failure fails the test, and so does a listed pair that starts
 passing (then remove it from the list).
 
 ``--matrix full``: 432 runs (9 drivers x 12 cycles x 4 strategies, ~13 000 s of cycles per driver-strategy pair),
-~45 min of CPU (measured: 2 h 10 min wall on 2 cores shared with four other sessions, load 9-12) -- too long for
-every CI run, so the default ``--matrix quick`` runs 33 cells that cover every driver and every cycle (see
-``matrix_cells``). The runs go to a process pool over every core, longest first, with the vehicle, style model and
-cycles loaded once per worker. Marked ``slow``: deselect with ``-m "not slow"``.
+~45 min of CPU -- too long for every CI run, so the default ``--matrix quick`` runs 120 cells: every driver on every
+cycle under ECMS (their figures must equal the docs' tracking table, results/driver_tracking.md) and the whole
+library for the most aggressive driver under AECMS-style (at full throttle the trajectory depends on what the
+battery may still give). The runs go to a process pool over every core, longest first, with the vehicle, style
+model and cycles loaded once per worker (``hev_experiments.tracking``). Marked ``slow``: deselect with
+``-m "not slow"``.
 """
 import os
 
@@ -32,32 +33,17 @@ END_GAP_M = 25.0
 TRACKING_TABLE = os.path.join(os.path.dirname(__file__), '..', '..', 'results', 'driver_tracking.md')
 
 
-#: (driver, cycle) pairs whose bus does not drive the whole cycle, measured on the calibrated default bus and drivers
-#: (ecms; identical under every strategy; the end and collision gaps measured there, the lags on the way quoted from
-#: the runs before the calibration):
-#: the moderate style's 80 km/h desired speed and 0.5 m/s^2 / half-throttle caps (config/drivers.yaml, tuned to
-#: the CCBC's 60 km/h and +0.91 m/s^2) cannot follow the commuter cycle's 88 km/h cruise nor the arterial cycle's
-#: 64 km/h legs with +1.07 m/s^2 launches; the lead vehicle pulls away and the bus is still catching up when the
-#: cycle ends (mixed drivers then speed to 108-115 km/h in their aggressive episodes, and one runs into the lead
-#: vehicle as it brakes at the end). Issue 18 reworks the driver model.
+#: (driver, cycle) pairs whose bus does not drive the whole cycle, measured on the calibrated default bus and the
+#: drivers with the keeping-up envelope and emergency braking (full matrix, 432 runs: the same under every strategy):
+#: the arterial cycle (291 s) cruises at 64 km/h until 276 s and stops at 284 s; drivers with calm episodes lag the
+#: lead there by up to 230-257 m (within the stated lag: the calm style's envelope starts 170 m behind, and at
+#: 64 km/h the bus gains little even at full throttle) and are still braking towards the lead's final stop when the
+#: cycle ends, 38-71 m short.
 KNOWN_DRIVER_LIMITS = {
-    ('train-moderate-a', 'commuter'): 'short',    # 622 m short: pure moderate, top speed 80 km/h < 88.5
-    ('train-moderate-b', 'commuter'): 'short',    # 628 m short: same
-    ('moderate-1', 'commuter'): 'short',          # 363 m short: mostly moderate (lag 1.08 km at t = 269 s)
-    ('aggressive-1', 'commuter'): 'collision',    # catches up at 108 km/h, gap -8.0 m when the lead brakes
-    ('train-moderate-a', 'arterial'): 'short',    # 35 m short: the lead stops at the end, the bus still coming
-    ('train-moderate-b', 'arterial'): 'short',    # 40 m short
-    ('moderate-3', 'arterial'): 'short',          # 69 m short (lag 226 m at t = 66 s)
-    ('aggressive-1', 'arterial'): 'short',        # 133 m short: its moderate episodes fall behind (lag 281 m)
-    # since the calibrated drivers (config/drivers.yaml: aggressive oscillation_decel 0.72 m/s^2, was 0.8): at
-    # t = 682 s it closes on the lead at 13.9 m/s, 19 m behind, as the lead brakes from 8.4 m/s to a stop in 5 s;
-    # it brakes at 0.6-0.74 pedal from 683 s, too late: gap -9.5 m at the stop (all four strategies alike)
-    ('aggressive-1', 'wvu_city'): 'collision',
-    # full throttle at 28 m/s (t = 814 s) with the SoC near the ECMS's lower margin (0.3 + 0.02): the ECMS holds the
-    # motor back from 813.82 s (SoC 0.3200), AECMS-style (SoC 0.3245, its EF followed the style) still assists at
-    # 650 N·m, so the bus is faster when it closes on the lead vehicle and the driver brakes too late: gap -2.05 m.
-    # The trajectory at full throttle depends on what the battery may still give, so this limit is per strategy.
-    ('aggressive-1', 'wvu_inter'): ('collision', {'aecms_style'}),
+    ('train-moderate-a', 'arterial'): 'short',    # 38.4 m short (largest gap 252 m)
+    ('train-moderate-b', 'arterial'): 'short',    # 40.9 m short (257 m)
+    ('moderate-3', 'arterial'): 'short',          # 65.8 m short (230 m)
+    ('aggressive-1', 'arterial'): 'short',        # 71.1 m short (253 m): its calm episodes
 }
 
 
@@ -115,22 +101,10 @@ def check_matrix(results):
         assert {s for _, s in v} == where[k], (k, v, where[k])
 
 
-def run_cells(cells, workers=None):
-    """Run the cells in a process pool over every core, longest cycle first."""
-    from hev_plant_sim.cycle import load_cycle
-    length = {c: load_cycle(c).duration for c in {c for _, c, _ in cells}}
-    cells = sorted(cells, key=lambda x: -length[x[1]])
-    workers = workers or os.cpu_count() or 1
-    with ProcessPoolExecutor(workers, mp_context=get_context('spawn')) as pool:
-        futs = [pool.submit(one_run, *cell) for cell in cells]
-        return {(d, c, s): r for d, c, s, r in (f.result() for f in futs)}
-
-
 def matrix_cells(which, drivers, cycles, strategies):
     """The (driver, cycle, strategy) cells of the ``--matrix`` choice: ``full`` = every one (432 runs, ~45 min of
-    CPU); ``quick`` (the default, ~4 min of CPU) = every driver on the CCBC under ECMS, and the whole cycle library
-    under ECMS for a mostly moderate driver and under AECMS-style for the most aggressive one (whose episodes of
-    both styles hit most of the known limits)."""
+    CPU); ``quick`` (the default, ~12 min of CPU) = every driver on every cycle under ECMS, and the whole cycle
+    library under AECMS-style for the most aggressive driver."""
     if which == 'full':
         return [(d, c, s) for d in drivers for c in cycles for s in strategies]
     cells = [(d, c, 'ecms') for d in drivers for c in cycles]

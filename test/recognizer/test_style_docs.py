@@ -48,3 +48,30 @@ def test_docs_numbers_equal_a_fresh_hev_style_eval(tmp_path):
     fresh = out.read_text()
     assert fresh == EVAL_MD.read_text(), 'rerun: hev-style-eval --markdown results/style_eval.md'
     assert 'Levels that occur: -3, -2, -1, +1, +2, +3;' in fresh
+
+
+def test_docs_include_the_generated_bounds_table():
+    """results/style_bounds.md (python -m hev_experiments.style_bounds busrte cbd_bus --markdown ...: the two worst
+    leave-one-cycle-out folds, ~10 min, not re-run here) is in docs/recognizer.md verbatim, and its overall
+    accuracies are the LOCO results' (the same folds)."""
+    text = (RESULTS / 'style_bounds.md').read_text()
+    assert text in README, 'docs/recognizer.md differs from results/style_bounds.md; paste the file into it'
+    folds = {f['cycle']: f['fits'][DEFAULT_LEVEL_FIT]['accuracy'] for f in json.loads(LOCO_JSON.read_text())['folds']}
+    rows = [ln.split(' | ') for ln in text.splitlines() if ln.startswith('| ') and ', ' in ln.split(' | ')[0]]
+    assert len(rows) == 4
+    for row in rows:
+        cycle, cname = row[0][2:].split(', ')
+        assert row[1] == f'{100 * folds[cycle][cname]:.1f} %', (cycle, cname)
+
+
+def test_bounds_format_and_bad_input(capsys):
+    from hev_experiments.style_bounds import format_bounds, main
+    r = {'cycle': 'x', 'accuracy': {'moderate': 0.9, 'aggressive': 0.8}, 'accuracy_T2': {'moderate': 0.7,
+         'aggressive': 0.6}, 'rows': {'moderate': {'throttle': (3, 1.0), 'brake': (1, 0.0)},
+                                      'aggressive': {'coast': (2, 0.5), '0-3 m/s': (2, 0.5)}}}
+    md = format_bounds([r])
+    assert '| x, moderate | 90.0 % | 70.0 % | 100.0 % (75 %) | 0.0 % (25 %) | – |' in md
+    assert '| x, aggressive | 80.0 % | 60.0 % | – | – | 50.0 % (100 %) | 50.0 % (100 %) |' in md
+    with pytest.raises(SystemExit) as e:
+        main(['moon'])
+    assert e.value.code == 2 and "unknown cycle 'moon'" in capsys.readouterr().err

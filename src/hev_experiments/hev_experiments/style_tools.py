@@ -188,19 +188,17 @@ def closed_loop_samples(driver, cycle, vehicle=None, params=None, t_end=None):
     ctrl = EcmsController(vehicle, params)
     n = loop.n_steps
     st, th, br, ac, sp, lb = ([0] * n, [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n, [0] * n)
-    dv, lag = [0.0] * n, [0.0] * n
     observe, apply, step = loop.observe, loop.apply, ctrl.step
     for k in range(n):
         obs = observe()
         ped = as_received_pedal(obs.pedal)
         mot = obs.motion
-        dv[k], lag[k] = mot.speed - obs.lead_speed, obs.lead_position - mot.distance
         r = step(ped.throttle, ped.brake, mot.speed, obs.powertrain.gear, as_received_battery(obs.battery).soc)
         apply(TorqueCommand(ped.stamp_ns, r.t_engine, r.t_motor, r.t_friction_brake_wheel, r.engine_on))
         st[k], th[k], br[k], ac[k], sp[k], lb[k] = (ped.stamp_ns, ped.throttle, ped.brake, mot.accel, mot.speed,
                                                     ped.style_truth)
-    loop.tracking = {'speed_rms_kmh': 3.6 * math.sqrt(math.fsum(x * x for x in dv) / max(1, n)),
-                     'max_lag_m': max(lag) if lag else 0.0}
+    s = loop.summary()                  # speed RMS error against the lead, largest distance behind it
+    loop.tracking = {'speed_rms_kmh': s['speed_rms_kmh'], 'max_lag_m': max(0.0, s['max_gap_m'])}
     return (np.array(st, dtype=np.int64), np.array(th), np.array(br), np.array(ac), np.array(sp),
             np.array(lb, dtype=np.int8)), loop
 

@@ -11,7 +11,7 @@ the cycle matrix test (test/experiments/test_cycle_matrix.py) asserts on, so the
 further than this behind the lead vehicle. Where it comes from (measured with this module on the shipped
 drivers, see docs/modelling.md): the calm style's comfort caps hold while its lag beyond the following gap is
 under ``keep_up_gap_m`` (config/drivers.yaml), then its keeping-up envelope takes over; on the fastest cycles the
-bus's own power bounds the lag (an always-aggressive driver who floors the pedal still falls ~240 m behind on the
+bus's own power bounds the lag (an always-aggressive driver who floors the pedal still falls ~280 m behind on the
 WVU interstate cycle).
 """
 from __future__ import annotations

@@ -57,7 +57,7 @@ def test_docs_include_the_generated_bounds_table():
     text = (RESULTS / 'style_bounds.md').read_text()
     assert text in README, 'docs/recognizer.md differs from results/style_bounds.md; paste the file into it'
     folds = {f['cycle']: f['fits'][DEFAULT_LEVEL_FIT]['accuracy'] for f in json.loads(LOCO_JSON.read_text())['folds']}
-    rows = [ln.split(' | ') for ln in text.splitlines() if ln.startswith('| ') and ', ' in ln.split(' | ')[0]]
+    rows = [ln.split(' | ') for ln in text.splitlines()[2:] if ln.startswith('| ')]
     assert len(rows) == 4
     for row in rows:
         cycle, cname = row[0][2:].split(', ')

@@ -172,8 +172,12 @@ def _make_class():
 
         #: initial buffer: the largest contract message (DiagnosticArray) is ~700 bytes; rcl grows it when needed
         BUFFER_BYTES = 4096
-        #: messages taken per wake-up at most (the rest wake the executor again): bounds one callback's time
-        MAX_TAKE = 256
+        #: messages taken per ``take_data`` (one wake-up): ONE, like an rclpy Subscription. The EventsExecutor calls
+        #: take_data once per new-message event, in the order the events came, so one per call keeps the arrival
+        #: order across topics; the SingleThreadedExecutor takes one per ready entity per wait, topic after topic.
+        #: Taking a backlog at once instead (256 per wake) handed a lockstep join step k+1 of one topic before step
+        #: k of the next (an open-loop replay faster than the controller: ``ahead``, the run stalled at step 0)
+        MAX_TAKE = 1
 
         def __init__(self, node, topic: str, msg_type, qos, on_message, info_type=MessageInfo,
                      callback_group=None):

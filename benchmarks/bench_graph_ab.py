@@ -1,7 +1,7 @@
 """A/B of the lockstep graph: the same run with the nodes publishing CDR bytes and publishing message objects.
 
     .venv/bin/python benchmarks/bench_graph_ab.py [--t-end 300] [--reps 2] [--record] [--only cdr|msg]
-        [--trust on|off]
+        [--trust on|off] [--executor events|single]
 
 Runs the three-process graph (plus the recorder with --record) as hev-run does, alternating the two publishing
 paths (node parameter ``publish_cdr`` true / false, see hev_node_base and hev_msgs_py.cdr_write) so that a change in the machine's load
@@ -38,7 +38,7 @@ def _cpu_s(pid: int) -> float | None:
     return (int(f[11]) + int(f[12])) / _TICK        # fields 14, 15 of stat (after pid and comm)
 
 
-def one_run(t_end: float, record: bool, cdr: bool, trust: bool = True) -> dict:
+def one_run(t_end: float, record: bool, cdr: bool, trust: bool = True, executor: str | None = None) -> dict:
     from hev_experiments.graph import GraphRun
     from hev_experiments.offline import RunSpec
     from hev_experiments.run import graph_nodes
@@ -51,6 +51,8 @@ def one_run(t_end: float, record: bool, cdr: bool, trust: bool = True) -> dict:
             if '--ros-args' in n.args:                # the three graph nodes (the recorder publishes nothing)
                 n.args += ['-p', f'publish_cdr:={"true" if cdr else "false"}',
                            '-p', f'trust_senders:={"true" if trust else "false"}']
+                if executor:
+                    n.args += ['-p', f'executor:={executor}']
         # domain ids 150-229 are the graph benchmarks' (run_all.py); this one takes 230-231 (<= 232 for UDP ports)
         snaps = []          # (sim time, {node: CPU s}) at each progress line of the plant (every 10 s of sim time)
 
@@ -82,6 +84,8 @@ def main(argv=None) -> int:
     ap.add_argument('--record', action='store_true')
     ap.add_argument('--only', choices=('cdr', 'msg'))
     ap.add_argument('--startup-cpu', action='store_true', help='also measure the start-up CPU (2 s runs)')
+    ap.add_argument('--executor', choices=('events', 'single'), default=None,
+                    help="the nodes' executor parameter (default: the nodes' own, events)")
     ap.add_argument('--trust', choices=('on', 'off'), default='on',
                     help="the nodes' sender check (trust_senders; default on)")
     a = ap.parse_args(argv)
@@ -90,12 +94,12 @@ def main(argv=None) -> int:
     startup = {}
     if a.startup_cpu:
         for cdr in paths:           # 2 s of sim time (100 steps): start-up, discovery and shutdown dominate
-            r = one_run(2.0, a.record, cdr, a.trust == 'on')
+            r = one_run(2.0, a.record, cdr, a.trust == 'on', a.executor)
             startup[r['path']] = (r['cpu_s'], r['steps'])
             print(f"{r['path']:3s} start-up run: {r['steps']} steps, graph CPU {r['cpu_s']:.2f} s", flush=True)
     for _ in range(a.reps):
         for cdr in paths:
-            r = one_run(a.t_end, a.record, cdr, a.trust == 'on')
+            r = one_run(a.t_end, a.record, cdr, a.trust == 'on', a.executor)
             rows.append(r)
             print(f"{r['path']:3s} {r['steps']} steps  wall {r['wall_s']:6.2f} s  {r['rtf']:5.1f}x real time  "
                   f"{r['us_per_step']:6.0f} us/step  graph CPU {r['cpu_s']:6.1f} s (incl. start-up)  "

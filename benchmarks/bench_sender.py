@@ -54,7 +54,10 @@ def one(n: int, trust: bool, executor: str) -> float:
     from hev_msgs_py import topics as T
     from hev_node_base.node import HevNode, make_executor
     ctx = rclpy.Context()
-    domain = 228 + os.getpid() % 2              # (graph benchmarks: 150-231; UDP ports allow <= 232)
+    # a fresh domain per run: the previous run's publisher (also named plant_sim) may still be in the graph, and
+    # the gate would rightly reject the new one as 'name taken' (graph benchmarks: 150-231; UDP ports allow <= 232)
+    one.runs = getattr(one, 'runs', 0) + 1
+    domain = 200 + (os.getpid() + one.runs) % 32
     rclpy.init(context=ctx, domain_id=domain)
     node = HevNode('bench_sender_sub', context=ctx, parameter_overrides=[Parameter('trust_senders', value=trust)])
     got = [0]
@@ -70,10 +73,17 @@ def one(n: int, trust: bool, executor: str) -> float:
         ex.spin_once(timeout_sec=0.1)
     r0 = resource.getrusage(resource.RUSAGE_SELF)
     k0 = got[0]
-    while got[0] < n:
-        ex.spin_once(timeout_sec=0.1)
+    # until all n came or the publisher is done and nothing more comes (a keep-last reader that overflows under
+    # the flood loses samples, with either path: the figure is per message received)
+    last, seen = time.monotonic(), got[0]
+    while got[0] < n and (child.poll() is None or time.monotonic() - last < 1.0):
+        ex.spin_once(timeout_sec=0.05)
+        if got[0] != seen:
+            last, seen = time.monotonic(), got[0]
     r1 = resource.getrusage(resource.RUSAGE_SELF)
     child.wait(timeout=600)
+    if got[0] < n:
+        print(f'  ({n - got[0]} of {n} messages lost to the reader queue under the flood)', flush=True)
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     ex.shutdown()
     node.destroy_node()

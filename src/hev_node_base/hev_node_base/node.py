@@ -65,9 +65,6 @@ class HevNode(Node):
         super().__init__(name, **kwargs)
         self.exit_code: int | None = None
         self.exit_message = ''
-        from rclpy.task import Future
-        #: done once ``finish`` is called: ``spin_node`` spins until it (the executor stays in its own loop)
-        self.finished = Future()
         self._contract_pubs: dict[str, object] = {}
         self._contract_subs: dict[str, object] = {}
         self.param_table = (*BASE_PARAMS, *params)
@@ -253,8 +250,6 @@ class HevNode(Node):
         """Ask the spin loop to stop after the current callback (no exception through the executor)."""
         self.exit_code = code
         self.exit_message = message
-        if not self.finished.done():
-            self.finished.set_result(code)
 
 
 def make_executor(kind: str, context):
@@ -270,14 +265,12 @@ def make_executor(kind: str, context):
 
 def spin_node(node: HevNode, executor, poll_s: float = 0.1) -> int:
     """Spin until the node calls finish() or the context shuts down; return the exit code."""
-    # spin_until_future_complete, not spin_once: the executor handles every event of a ``poll_s`` slice in its own
-    # loop. spin_once returns to Python after each event, and rclpy's EventsExecutor runs a Waitable's message (the
-    # trusted inputs, hev_node_base.sender) as two events -- take, then the Task of its execute(): measured on the
-    # lockstep graph, spin_once made the trusted inputs cost ~25 % more wall time than plain subscriptions
-    # (benchmarks/bench_graph_ab.py --trust on|off under farm-bench). ``poll_s`` bounds how late a context shut
-    # down from outside is noticed.
+    # one spin_once per event, not spin_until_future_complete(node.finished, poll_s): that ran the graph faster (the
+    # EventsExecutor runs a trusted input's message as two events, and each spin_once returns to Python), but in
+    # realtime the controller then sometimes left the plant's first steps unanswered for ~0.4 s at start-up
+    # (test_lockstep_trust realtime; not understood, so not taken)
     while rclpy.ok(context=node.context) and node.exit_code is None:
-        executor.spin_until_future_complete(node.finished, timeout_sec=poll_s)
+        executor.spin_once(timeout_sec=poll_s)
     return node.exit_code or 0
 
 

@@ -22,7 +22,9 @@ T_END = 40.0
 N_STEPS = int(T_END / 0.02)
 BIN = Path(sys.executable).parent
 START_AND_RUN_TIMEOUT = 45.0      # s wall without a new line in the plant's log (start-up: ~2-5 s per interpreter)
-STOP_TIMEOUT = 8.0                # s wall: SIGINT -> exit (run_node waits at most 5 s for acknowledgements)
+# s wall: SIGINT -> exit. A cap that catches a hang, not a speed figure (issue 14 case 10): run_node waits at most
+# 5 s for acknowledgements, then tears down (~0.5-1 s idle); 5x that on a machine 5x slower is 30 s, plus margin
+STOP_TIMEOUT = 40.0
 
 
 def _cmd(exe: str, params: dict) -> list[str]:

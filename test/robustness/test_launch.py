@@ -245,7 +245,10 @@ def test_a_controller_that_dies_at_once_ends_the_launch_within_seconds_with_exit
     assert "strategy" in (tmp_path / 'ecms_controller.log').read_text()      # the node's own one-line reason
     # the others stopped on the shutdown's SIGINT (the plant did not wait out its 60 s start timeout)
     assert codes['plant_sim'] in (0, -signal.SIGINT) and codes['hev_bag_record'] == 0, codes
-    assert took < float(G.RECORDER_TIMEOUTS[0]), took
+    # within seconds, not after the plant's 60 s start timeout (config/plant_sim.yaml start_timeout_s) the bug waited
+    # out; no escalation was needed (the exit codes above: SIGINT, not SIGTERM/SIGKILL). 30 s: half of that timeout,
+    # a bound a 5x slower machine still meets (idle: ~1-2 s), not a speed figure
+    assert took < 30.0, took
     assert (bag / 'metadata.yaml').is_file()                                # a finalised (empty) bag
 
 

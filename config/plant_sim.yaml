@@ -14,7 +14,7 @@
     # lockstep: a controller silent this long fails the run (never a hang). 15 s: the controller itself may wait
     # style_timeout_s (5 s) for a late style estimate; three times that is never a live controller
     command_timeout_s: 15.0
-    start_timeout_s: 60.0       # lockstep: discovery of wait_for_nodes must finish within this
+    start_timeout_s: 60.0       # discovery of wait_for_nodes (and, lockstep, a controller) must finish within this
     watchdog_s: 0.1             # realtime: 5 missed 50 Hz commands -> safe command
     progress_every_s: 60.0      # sim seconds between progress lines (hev-run shows them)
     publish_clock: true         # /clock for sim-time tools (rosbag2, rviz, use_sim_time nodes)

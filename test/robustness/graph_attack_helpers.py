@@ -108,9 +108,11 @@ def safe_episodes(plant_log: Path) -> list[tuple[float, float | None]]:
 
 
 def run_attacked_graph(out: Path, domain_id: int, time_mode: str, t_end: float, attacker_args: list[str],
-                       strategy: str = 'aecms_style') -> dict:
+                       strategy: str = 'aecms_style', wait_ready: bool = True) -> dict:
     """Run plant + controller + recogniser + recorder (``time_mode``) for ``t_end`` s of sim time while
-    graph_attacker.py (``attacker_args``) attacks; sample every node's RSS. Returns the bag path, the run's error
+    graph_attacker.py (``attacker_args``) attacks -- started first, and with ``wait_ready`` the graph only once the
+    attacker's node is up (its ``ready`` line: on a loaded machine a lockstep run could otherwise be over before the
+    attacker had seen it); sample every node's RSS. Returns the bag path, the run's error
     (None: the plant finished its cycle slice), the attacker's JSON report, RSS samples and the logs folder."""
     from hev_experiments.graph import GraphError, GraphRun
     from hev_experiments.offline import RunSpec
@@ -122,6 +124,8 @@ def run_attacked_graph(out: Path, domain_id: int, time_mode: str, t_end: float, 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
     attacker = subprocess.Popen([sys.executable, str(ATTACKER), *attacker_args], env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
+    if wait_ready:
+        attacker.stdout.readline()              # 'ready' (EOF if it died: its exit code and stderr say why)
     rss: dict[str, list] = {}
     stop = threading.Event()
 

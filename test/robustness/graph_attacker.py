@@ -88,13 +88,20 @@ class Attacker(Node):
         self.by_kind[kind] = self.by_kind.get(kind, 0) + 1
 
 
-def case2(a: Attacker, c: int, flood_s: float = 1.0):
-    """Issue 14 case 2: a forged input set 1 s ahead, then a 1 s flood of future-stamped pedal messages."""
+#: case 2's flood sends at least this many messages (however long a loaded machine takes for them) and for at least
+#: 1 s: a count the test can require whatever the attacker's share of the CPU (4 CPU hogs beside the suite left it
+#: fewer than 100 in 1 s once)
+FLOOD_MIN = 200
+
+
+def case2(a: Attacker, c: int, flood_s: float = 1.0, flood_min: int = FLOOD_MIN):
+    """Issue 14 case 2: a forged input set 1 s ahead, then a flood (>= ``flood_s`` and >= ``flood_min`` messages)
+    of future-stamped pedal messages."""
     for t in (T.PEDAL, T.ODOM, T.BATTERY, T.POWERTRAIN):
         a.send('forged set 1 s ahead', t, c + S)
     t_end = time.monotonic() + flood_s
     i = 0
-    while time.monotonic() < t_end:
+    while time.monotonic() < t_end or i < flood_min:
         base = a.clock_ns if a.clock_ns is not None else c
         a.send('future pedal flood', T.PEDAL, base // DT * DT + (2 + i % 400) * DT)
         i += 1
@@ -140,6 +147,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     rclpy.init()
     a = Attacker()
+    print('ready', flush=True)              # the node is up: a test may start the graph now (wait_ready)
     try:
         deadline = time.monotonic() + args.wait_s
         while a.clock_ns is None or a.clock_ns < args.start_after_s * S:

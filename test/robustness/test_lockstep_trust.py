@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import pytest
 
+from graph_attacker import FLOOD_MIN
 from graph_attack_helpers import bad_commands, graph_steps, run_attacked_graph, safe_episodes, unanswered
 
 pytestmark = pytest.mark.slow
@@ -25,16 +26,14 @@ def test_a_forged_set_and_a_future_flood_cost_no_step(tmp_path, domain_id, time_
     r = run_attacked_graph(tmp_path, domain_id, time_mode, T_END, ['--case2', '--start-after-s', '2'])
     assert r['attacker_rc'] == 0 and r['attacker'], r['attacker_stderr']
     rep = r['attacker']
-    assert rep['by_kind']['forged set 1 s ahead'] == 4 and rep['by_kind']['future pedal flood'] > 100, rep
+    assert rep['by_kind']['forged set 1 s ahead'] == 4 and rep['by_kind']['future pedal flood'] >= FLOOD_MIN, rep
     assert r['error'] is None, r['error']
     steps = graph_steps(r['bag'])
     n_steps = int(round(T_END / 0.02))
     pedal = sorted(set(steps['pedal']))
-    # lockstep: steps 0..N, no hole. Realtime: the plant's clock does not wait for the recorder to match every topic,
-    # so on a loaded machine the bag may begin a few steps late (seen: 0.6 s) -- but it must begin before the attack
-    # (2 s) and have no hole from there to step N
-    first = 0 if time_mode == 'lockstep' else pedal[0] // 20_000_000
-    assert first * 0.02 < 2.0, f'the bag begins at {first * 0.02:.2f} s, after the attack started'
+    # steps 0..N, no hole, in both modes: the plant publishes step 0 only once the recorder (a wait_for_nodes node)
+    # has matched its outputs (realtime as well: a realtime bag on a loaded machine used to begin after the attack)
+    first = 0
     assert pedal == [k * 20_000_000 for k in range(first, n_steps + 1)], (len(pedal), first, n_steps)
     assert unanswered(steps) == []
     assert bad_commands(steps['cmds']) == 0

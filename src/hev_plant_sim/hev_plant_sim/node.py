@@ -9,7 +9,8 @@ step is lost) and a controller publishes commands; it fails (exit 1, with a log 
 ``command_timeout_s`` of wall time, or at once when the controller's publisher disappears (it exited, or DDS noticed
 that its process died) — a dead controller never hangs the run.
 
-``time_mode: realtime``: a wall-clock timer at 1/dt applies the latest command; a watchdog applies the safe
+``time_mode: realtime``: it starts when every node named in ``wait_for_nodes`` has matched its subscriptions (a
+controller is not required), then a wall-clock timer at 1/dt applies the latest command; a watchdog applies the safe
 command (no engine or motor torque, friction brake as the pedal demands) and logs once when commands are older
 than ``watchdog_s``.
 
@@ -125,18 +126,10 @@ class PlantSimNode(HevNode):
         if self.exit_code is not None:
             return
         now = time.monotonic()
-        wait = self.settings.start_timeout_s if not self._started else self.settings.command_timeout_s
         if not self._started:
-            missing = self.unmatched_outputs()
-            if self.cmd_sub.get_publisher_count() < 1:
-                missing.append(f'{T.TORQUE_CMD} publisher (a controller)')
-            if not missing:
-                self._started = True
-                self._t_wall0 = now
-                self._publish_observation()
-            elif now - self._t_start_wait > wait:
-                self.finish(1, f'start timeout: after {wait:.0f} s still waiting for {missing}')
+            self._try_start(now, need_controller=True)
             return
+        wait = self.settings.command_timeout_s
         if self.cmd_sub.get_publisher_count() < 1:
             # the controller exited or its process died and DDS has noticed: no command will ever come
             self.finish(1, f'the controller is gone (no publisher of {T.TORQUE_CMD}) while step {self.loop.k} '
@@ -144,6 +137,20 @@ class PlantSimNode(HevNode):
         elif self._t_last_publish is not None and now - self._t_last_publish > wait:
             self.finish(1, f'no torque command for step {self.loop.k} (t={self.loop.stamp_ns / 1e9:.2f} s) within '
                            f'{wait:g} s (command_timeout_s): is the controller alive?')
+
+    def _try_start(self, now, need_controller):
+        """Publish step 0 once every node of ``wait_for_nodes`` has matched this plant's outputs (and, lockstep, a
+        controller publishes commands): before that a step would reach nobody, or not the recorder (a bag that
+        begins late). Fails after ``start_timeout_s``."""
+        missing = self.unmatched_outputs()
+        if need_controller and self.cmd_sub.get_publisher_count() < 1:
+            missing.append(f'{T.TORQUE_CMD} publisher (a controller)')
+        if not missing:
+            self._started = True
+            self._t_wall0 = now
+            self._publish_observation()
+        elif now - self._t_start_wait > self.settings.start_timeout_s:
+            self.finish(1, f'start timeout: after {self.settings.start_timeout_s:.0f} s still waiting for {missing}')
 
     def _on_command(self, msg):
         try:
@@ -200,9 +207,9 @@ class PlantSimNode(HevNode):
     def _realtime_tick(self):
         if self.exit_code is not None:
             return
-        if self._t_wall0 is None:
-            self._t_wall0 = time.monotonic()
-            self._publish_observation()
+        if not self._started:
+            # realtime runs without a controller too (safe command), so only the subscribers are waited for
+            self._try_start(time.monotonic(), need_controller=False)
             return
         c, max_age = self._latest_cmd, self.settings.watchdog_s
         if c is not None and time.monotonic() - self._latest_cmd_wall <= max_age:

@@ -42,7 +42,7 @@ PARAMS = (
     P.Param('command_timeout_s', 15.0, P.number(0.0, 86400.0, lo_open=True, unit='s'),
             'lockstep: wall time without a command before the run fails'),
     P.Param('start_timeout_s', 60.0, P.number(0.0, 86400.0, lo_open=True, unit='s'),
-            'lockstep: wall time to wait for wait_for_nodes to match'),
+            'wall time to wait for wait_for_nodes to match (and, lockstep, a controller) before failing'),
     P.Param('watchdog_s', 0.1, P.number(0.0, 3600.0, lo_open=True, unit='s'),
             'realtime: commands older than this -> safe command'),
     P.Param('progress_every_s', 60.0, P.number(0.0, 1e6, lo_open=True, unit='s'),

@@ -17,6 +17,8 @@ import pytest
 from hev_experiments.study import StudySpecError, expand, parse_spec, read_records
 from hev_experiments.study.cli import main
 
+from child_process import sigint_default
+
 BIN = Path(sys.executable).parent
 
 
@@ -144,21 +146,13 @@ def _parts(out):
     return sorted(d.glob('part-*.parquet')) if d.is_dir() else []
 
 
-def _sigint_default(cmd):
-    """``cmd`` run with SIGINT at its default: a process started in the background by a non-interactive shell (a
-    CI runner, nohup, ``cmd &`` in a script) has SIGINT ignored, and its children inherit that -- the study would
-    never see the Ctrl-C this test sends."""
-    return [sys.executable, '-c', 'import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); '
-            'os.execv(sys.argv[1], sys.argv[1:])', *cmd]
-
-
 @pytest.mark.slow
 @pytest.mark.process
 def test_resume_after_ctrl_c_skips_the_finished_runs(in_process, tmp_path):
     out = tmp_path / 'resumed'
     cmd = [str(BIN / 'hev-study'), str(in_process / 'study.yaml'), '-o', str(out), '--jobs', '2', '--flush-every',
            '1', '--no-figures']
-    proc = subprocess.Popen(_sigint_default(cmd), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    proc = subprocess.Popen(sigint_default(cmd), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     try:
         deadline = time.monotonic() + 600

@@ -107,6 +107,34 @@ def safe_episodes(plant_log: Path) -> list[tuple[float, float | None]]:
     return out
 
 
+def graph_digest(bag) -> dict:
+    """{topic: (count, sha256)} of the graph's own messages in a bag: every contract topic except /clock (its
+    best-effort samples are recorded or not as the recorder keeps up), forged messages (frame_id ``forged``) left
+    out. Two runs whose nodes acted on the same inputs have the same digest, bit for bit."""
+    import hashlib
+
+    from hev_bag_tools.bag_reader import BagReader
+    from hev_msgs_py import topics as T
+    topics = [t for t in T.TOPICS if t != T.CLOCK]
+    out: dict = {}
+    for m in BagReader(bag).messages(topics):
+        if T.spec(m.topic).stamped and frame_id(m.data) == MARK:
+            continue
+        n, h = out.get(m.topic) or (0, hashlib.sha256())
+        h.update(len(m.data).to_bytes(4, 'little'))
+        h.update(m.data)
+        out[m.topic] = (n + 1, h)
+    return {t: (n, h.hexdigest()) for t, (n, h) in sorted(out.items())}
+
+
+def forged_recorded(bag) -> int:
+    """Messages in the bag marked ``forged`` (the recorder records every sender)."""
+    from hev_bag_tools.bag_reader import BagReader
+    from hev_msgs_py import topics as T
+    return sum(1 for m in BagReader(bag).messages([t for t in T.TOPICS if T.spec(t).stamped])
+               if frame_id(m.data) == MARK)
+
+
 def run_attacked_graph(out: Path, domain_id: int, time_mode: str, t_end: float, attacker_args: list[str] | None,
                        strategy: str = 'aecms_style', attacker: Path = ATTACKER, wait_ready: bool = True) -> dict:
     """Run plant + controller + recogniser + recorder (``time_mode``) for ``t_end`` s of sim time while

@@ -28,6 +28,8 @@ import pytest
 from hev_bag_tools.bag_reader import BagReader
 from hev_experiments.graph import last_progress, run_processes
 
+from child_process import sigint_default
+
 pytestmark = pytest.mark.slow
 
 BIN = Path(sys.executable).parent
@@ -108,8 +110,9 @@ def _reap(proc, domain_id: int) -> None:
 def _start_run(out: Path, domain_id: int, until_s: float = 45.0) -> subprocess.Popen:
     """hev-run on the 400 s slice, returned once the plant has reached ``until_s`` of sim time (the bus has started
     at 30 s and the bag has chunks); a generous cap on the wait, not a deadline."""
-    proc = subprocess.Popen([str(BIN / 'hev-run'), '--t-end', str(T_END), '--driver', 'moderate-3', '--strategy',
-                             'ecms', '--out', str(out), '--domain-id', str(domain_id), '--no-figures'],
+    proc = subprocess.Popen(sigint_default([str(BIN / 'hev-run'), '--t-end', str(T_END), '--driver', 'moderate-3',
+                                            '--strategy', 'ecms', '--out', str(out), '--domain-id', str(domain_id),
+                                            '--no-figures']),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     plant_log = out / 'logs' / LABEL / 'plant_sim.log'
     deadline = time.monotonic() + 300.0

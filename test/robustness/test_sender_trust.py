@@ -51,7 +51,10 @@ def test_a_forged_next_step_from_another_sender_is_not_applied(tmp_path, domain_
                            wait_ready=True)
     assert r['attacker_rc'] == 0 and r['attacker'], r['attacker_stderr']
     rep = r['attacker']
-    assert rep['sent'] >= 6 * 50, rep            # forged sets for (at least) 50 of the plant's steps
+    # forged sets for at least 10 of the plant's steps: how many more depends on the attacker's share of the CPU (it
+    # answers the newest step it sees; 4 CPU hogs beside the suite left it 46 of the ~1200 steps attacked), so the
+    # count is only a floor -- what proves the forgeries reached every node is each node's rejection log, below
+    assert rep['sent'] >= 6 * 10, rep
     assert r['error'] is None, r['error']
     assert forged_recorded(r['bag']) > 0         # the recorder saw them (it records every sender)
     got = graph_digest(r['bag'])

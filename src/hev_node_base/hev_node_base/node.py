@@ -25,6 +25,7 @@ share lives here:
 """
 from __future__ import annotations
 
+import functools
 import signal
 import sys
 import time
@@ -199,12 +200,48 @@ class HevNode(Node):
             self._trusted[topic][1](payload)
 
     def destroy_node(self):
-        # the sender subscriptions leave the node; their rcl subscriptions are finalised when the last reference
-        # goes (an EventsExecutor still holds them until it is destroyed: never a callback on a freed one)
-        for sub, _ in self._trusted.values():
+        # the sender subscriptions leave the node and their rcl subscriptions are destroyed now (rclpy's
+        # destroy_when_not_in_use: once no executor is inside one). Left to the garbage collector, each kept the
+        # rcl node alive with it -- the waitable and the node reference each other -- and with it the node's
+        # registration in rcl's /rosout logger map, which is by node NAME: the next node of that name in the
+        # process (another context, a test) then logged through the dead node's publisher, i.e. nowhere, until
+        # the collector ran (test_controller_death's /rosout capture came back empty in the full suite)
+        trusted = getattr(self, '_trusted', {})          # (a half-built node may not have it yet)
+        for sub, _ in trusted.values():
             self.remove_waitable(sub)
-        self._trusted.clear()
+            sub.destroy()
+            sub.on_message = None
+        trusted.clear()
         return super().destroy_node()
+
+    def __init_subclass__(cls, **kwargs):
+        """A node whose construction fails (a bad parameter, a missing file: the user errors run_node prints in
+        one line) is destroyed at once, not left to the garbage collector with its endpoints and its /rosout
+        registration (see destroy_node) -- a process that goes on (a test, a launch-like host) must not have a
+        half-built node on the graph."""
+        super().__init_subclass__(**kwargs)
+        init = cls.__dict__.get('__init__')
+        if init is None:
+            return
+
+        @functools.wraps(init)
+        def __init__(self, *args, **kw):
+            try:
+                init(self, *args, **kw)
+            except BaseException:
+                self._destroy_half_built()
+                raise
+        cls.__init__ = __init__
+
+    def _destroy_half_built(self):
+        # _Node__node: rclpy's rcl node (Node.handle), None when Node.__init__ itself failed
+        if getattr(self, '_half_built_destroyed', False) or getattr(self, '_Node__node', None) is None:
+            return
+        self._half_built_destroyed = True
+        try:
+            self.destroy_node()
+        except Exception:  # noqa: BLE001 - the construction error is the one to report; this is cleanup only
+            pass
 
     def join_inputs(self, readers: dict, on_set: Callable[[dict], None], what: str = 'step',
                     **join_kwargs) -> InputJoin:
@@ -265,10 +302,10 @@ def make_executor(kind: str, context):
 
 def spin_node(node: HevNode, executor, poll_s: float = 0.1) -> int:
     """Spin until the node calls finish() or the context shuts down; return the exit code."""
-    # one spin_once per event, not spin_until_future_complete(node.finished, poll_s): that ran the graph faster (the
-    # EventsExecutor runs a trusted input's message as two events, and each spin_once returns to Python), but in
-    # realtime the controller then sometimes left the plant's first steps unanswered for ~0.4 s at start-up
-    # (test_lockstep_trust realtime; not understood, so not taken)
+    # one spin_once per event. spin_until_future_complete (on a future set by finish) was tried against the trusted
+    # inputs' cost (rclpy's EventsExecutor runs a Waitable's message as two events, and spin_once returns to Python
+    # after each): with farm-bench (benchmarks/bench_graph_ab.py --trust on|off, 3 pairs, on two days) it cost about
+    # the same, 1.19x wall / 1.32x CPU against 1.24x / 1.36x with spin_once, so the loop every test has run stays
     while rclpy.ok(context=node.context) and node.exit_code is None:
         executor.spin_once(timeout_sec=poll_s)
     return node.exit_code or 0

@@ -225,13 +225,19 @@ def _make_class():
             return self._ready
 
         def take_data(self):
+            # the message is handled here, as it is taken, not in execute(): rclpy's EventsExecutor runs execute()
+            # as a Task of its own, and inside spin_until_future_complete those Tasks do not keep the order the
+            # messages were taken in (an open-loop replay, test_replay_uses: the controller's lockstep join got
+            # step k + 1 of one topic before step k of another and answered 1 step of 901); handled in take_data,
+            # the messages of every trusted input keep their arrival order whatever the executor and spin call
             self._ready = False
-            return self.take()
+            on = self.on_message
+            for raw, gid in self.take():
+                on(raw, gid)
+            return None
 
         async def execute(self, taken):
-            on = self.on_message
-            for raw, gid in taken:
-                on(raw, gid)
+            pass                      # handled in take_data
 
         # ---------------------------------------------------------------- taking
         def take(self, limit: int | None = None) -> list:

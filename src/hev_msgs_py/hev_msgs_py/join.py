@@ -2,15 +2,17 @@
 
 ``StampJoin`` releases one set of records per stamp once every topic of it has arrived; ``RejectionLog`` counts and
 logs rejected inputs per kind, throttled per kind; ``InputJoin`` is the input stage of a lockstep node built from
-both: read a serialized message with its contract reader, join it, log every kind of rejection. The nodes use
+both: read a serialized message with its contract reader, join it, log every kind of rejection; ``SenderGate`` lets
+through only the messages of the publisher a node is wired to (by the sender's GID). The nodes use
 them through rclpy callbacks, the bag tools and the tests without any ROS at all.
 """
 from __future__ import annotations
 
 import time
+from collections import deque
 from typing import Callable
 
-__all__ = ['StampJoin', 'RejectionLog', 'InputJoin', 'JOIN_WHY']
+__all__ = ['StampJoin', 'RejectionLog', 'InputJoin', 'SenderGate', 'JOIN_WHY']
 
 
 class StampJoin:
@@ -334,3 +336,232 @@ class InputJoin:
     def last_released(self) -> int:
         """Stamp of the newest joined set [ns] (-1 before the first)."""
         return self.join.last_released
+
+
+class SenderGate:
+    """The trust boundary of a node's inputs (issue 14): a message is acted on only if it comes from the publisher the
+    node is wired to. Pure Python: the node passes each message's sender identity (the publisher GID of its message
+    info, bytes; ``hev_node_base.sender``) and a ``lookup(topic)`` of the ROS graph; the gate decides.
+
+    Wiring: ``expected[topic]`` names the node that publishes ``topic`` (the contract's publisher,
+    ``hev_msgs_py.topics``), in the subscribing node's ``namespace``. The endpoint of that node on the topic is
+    PINNED (its GID) as soon as the graph shows exactly one (``refresh``, which the node calls at start-up and on a
+    timer, or the first message): from then on only that endpoint is trusted on the topic. A later publisher with the
+    same node name (a forger that took the plant's name) is an ``unexpected sender (name taken)``; any other node's
+    message is an ``unexpected sender``. Both are dropped (counted in ``rejected``, logged through ``rejections``,
+    throttled per kind) and their verdict is cached, so a flood from one forger costs a dict look-up per message. A
+    pinned endpoint that has left the graph (its node restarted) is unpinned, and the next single endpoint of the
+    expected node is pinned. (Without DDS security a GID is as trustworthy as the rmw that reports it: this stops
+    any ROS 2 program on the domain, not one that forges RTPS packets.)
+
+    Never a lost or reordered message of the wired publisher: a sender the graph does not name yet (a node's name is
+    discovered after its endpoints, endpoint by endpoint; rmw reports ``UNKNOWN_NODE`` meanwhile), or two endpoints
+    of the expected node seen before either was pinned (they cannot be told apart), are HELD in one queue in
+    arrival order, and released by a later ``feed``/``refresh`` once the graph decides (or dropped and counted if
+    the sender is another node). While a message of a participant (``participant(gid)``: the RTPS GUID prefix, the
+    GID's first 12 bytes -- one process) is undecided, that participant's later messages queue behind it, on every
+    topic: a plant whose odometry endpoint is named after its pedal endpoint still reaches a lockstep join in the
+    order it sent (a join that acts only on the next step would otherwise drop a step). Another participant -- any
+    forger, even one the graph never names -- holds up only its own messages. Bounds whatever the senders do: at
+    most ``MAX_UNKNOWN`` senders held at once with at most ``MAX_HELD`` messages each, ``MAX_QUEUE`` queued in all,
+    for at most ``HOLD_MAX_S`` (beyond: dropped as ``unidentified sender``), ``MAX_VERDICTS`` cached verdicts per
+    topic, and a held sender makes the gate look the graph up at most once per ``lookup_every_s`` per topic.
+
+    ``feed(topic, gid, payload)`` and ``refresh()`` return ``[(topic, payload)]`` to act on now, in arrival order.
+    ``lookup(topic)`` -> iterable of (node_name, node_namespace, gid bytes); ``info``: where pin/unpin lines go.
+    """
+
+    #: the node name rmw reports for an endpoint whose node it does not know yet (rmw_dds_common's graph cache)
+    UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+    #: cached verdicts per topic: a forger rotating through more publishers than this only costs graph look-ups
+    MAX_VERDICTS = 256
+    #: senders held at once, and messages held per sender: 250 = 5 s of a 50 Hz topic (node names are discovered
+    #: well under a second after the endpoints even on a loaded machine; a lockstep plant sends one message per
+    #: topic and waits for the answer); the whole queue (held senders and what waits behind them)
+    MAX_UNKNOWN = 16
+    MAX_HELD = 250
+    MAX_QUEUE = 4000
+    #: a held sender still undecided after this long is given up (dropped as ``unidentified sender``): a publisher
+    #: that left before the graph named it, a twin of the wired node that left, a DDS writer with no ROS node
+    #: [s of the gate's clock]
+    HOLD_MAX_S = 10.0
+    KINDS = ('unexpected sender', 'unexpected sender (name taken)', 'unidentified sender')
+
+    def __init__(self, expected: dict, namespace: str, lookup: Callable, rejections: 'RejectionLog',
+                 info: Callable[[str], object] | None = None, clock: Callable[[], float] = time.monotonic,
+                 lookup_every_s: float = 0.005, participant: Callable[[bytes], bytes] = lambda gid: gid[:12]):
+        self.expected = dict(expected)
+        self.namespace = namespace
+        self._lookup = lookup
+        self.rejections = rejections
+        self._info = info
+        self._clock = clock
+        self.lookup_every_s = float(lookup_every_s)
+        self._participant = participant
+        self.pinned: dict[str, bytes] = {}                              # topic -> GID of the trusted endpoint
+        self._verdicts: dict[str, dict] = {t: {} for t in self.expected}   # topic -> {gid: (kind, who)}
+        self._queue: deque = deque()                                    # [topic, gid, payload] in arrival order
+        self._held: dict[tuple, int] = {}                               # (topic, gid) undecided -> messages queued
+        self._held_since: dict[tuple, float] = {}                       # (topic, gid) -> clock when first held
+        self._last_lookup: dict[str, float] = {}
+        self.accepted = 0
+        self.rejected = dict.fromkeys(self.KINDS, 0)
+
+    def expect(self, topic: str, publisher: str):
+        """Wire ``topic`` to the node ``publisher`` (in ``namespace``)."""
+        self.expected[topic] = publisher
+        self._verdicts.setdefault(topic, {})
+
+    @property
+    def held(self) -> int:
+        """Messages queued (of senders not decided yet, and behind them)."""
+        return len(self._queue)
+
+    @property
+    def all_pinned(self) -> bool:
+        return len(self.pinned) == len(self.expected)
+
+    def feed(self, topic: str, gid: bytes, payload) -> list:
+        if not self._queue and self.pinned.get(topic) == gid:     # the hot path: the wired publisher
+            self.accepted += 1
+            return [(topic, payload)]
+        v = self._known(topic, gid)
+        if v is None:
+            v = self._decide(topic, gid, force=(topic, gid) not in self._held)
+        if v is not None and v[0] != 'trusted':
+            self._reject(v[0], topic, gid, v[1])
+            return []
+        if v is not None and not self._queue:
+            self.accepted += 1
+            return [(topic, payload)]
+        key = (topic, gid)
+        if v is None:
+            n = self._held.get(key)
+            if n is None and len(self._held) >= self.MAX_UNKNOWN or (n or 0) >= self.MAX_HELD \
+                    or len(self._queue) >= self.MAX_QUEUE:
+                self._reject('unidentified sender', topic, gid, 'a publisher the graph does not name yet (held: '
+                             f'{len(self._queue)} messages of {len(self._held)} senders, the bound)')
+                return self._drain()
+            if n is None:
+                self._held_since[key] = self._clock()
+            self._held[key] = (n or 0) + 1
+        elif len(self._queue) >= self.MAX_QUEUE:
+            self._reject('unidentified sender', topic, gid, f'the wired publisher, behind {len(self._queue)} held '
+                         'messages (the bound)')
+            return self._drain()
+        self._queue.append((topic, gid, payload))
+        return self._drain()
+
+    def refresh(self) -> list:
+        """Look the graph up for every topic: unpin endpoints that left, pin the expected node's single endpoint,
+        decide held senders (give up those held longer than HOLD_MAX_S). Returns [(topic, payload)] released."""
+        now = self._clock()
+        for topic in self.expected:
+            eps = self._endpoints(topic)
+            self._repin(topic, eps)
+            for key in [k for k in self._held if k[0] == topic]:
+                if self._verdict(topic, key[1], eps) is None and now - self._held_since[key] > self.HOLD_MAX_S:
+                    self._verdicts[topic][key[1]] = ('unidentified sender', f'a publisher the graph did not name '
+                                                     f'within {self.HOLD_MAX_S:g} s')
+        out = self._drain()
+        # a given-up sender is judged again if it comes back once the graph names it
+        for topic, cache in self._verdicts.items():
+            for g in [g for g, v in cache.items() if v[0] == 'unidentified sender']:
+                del cache[g]
+        return out
+
+    # ------------------------------------------------------------------ internals
+    def _known(self, topic, gid):
+        if self.pinned.get(topic) == gid:
+            return ('trusted', None)
+        return self._verdicts[topic].get(gid)
+
+    def _drain(self) -> list:
+        """Release the queue's decided messages in arrival order; a participant with an undecided message keeps
+        its later ones queued."""
+        out, keep, blocked, dropped = [], deque(), set(), {}
+        participant = self._participant
+        for entry in self._queue:
+            topic, gid, payload = entry
+            v = self._known(topic, gid)
+            if v is None:
+                blocked.add(participant(gid))
+                keep.append(entry)
+                continue
+            key = (topic, gid)
+            if key in self._held:                 # decided: no longer a held sender (bounds count undecided ones)
+                del self._held[key]
+                del self._held_since[key]
+            if v[0] != 'trusted':
+                d = dropped.setdefault((v[0], topic, gid), [v[1], 0])
+                d[1] += 1
+            elif participant(gid) in blocked:
+                keep.append(entry)
+            else:
+                out.append((topic, payload))
+        self._queue = keep
+        self.accepted += len(out)
+        for (kind, topic, gid), (who, n) in dropped.items():
+            self._reject(kind, topic, gid, who, n)
+        return out
+
+    def _endpoints(self, topic):
+        self._last_lookup[topic] = self._clock()
+        return [(name, ns, bytes(g)) for name, ns, g in self._lookup(topic)]
+
+    def _who(self, name, ns):
+        return f"node {ns.rstrip('/')}/{name}"
+
+    def _repin(self, topic, eps):
+        want = (self.expected[topic], self.namespace)
+        pin = self.pinned.get(topic)
+        if pin is not None and all(g != pin for _, _, g in eps):     # the pinned endpoint has left the graph
+            del self.pinned[topic]
+            self._verdicts[topic] = {g: v for g, v in self._verdicts[topic].items() if v[0] == 'unexpected sender'}
+            if self._info is not None:
+                self._info(f'{topic}: the publisher {self._who(*want)} (GID {pin.hex()}) has left the graph')
+            pin = None
+        if pin is None:
+            twins = [g for name, ns, g in eps if (name, ns) == want]
+            if len(twins) == 1:
+                self.pinned[topic] = twins[0]
+                self._verdicts[topic].pop(twins[0], None)
+                if self._info is not None:
+                    self._info(f'{topic}: acting on the messages of {self._who(*want)} (GID {twins[0].hex()}) only')
+
+    def _verdict(self, topic, gid, eps):
+        """(kind, who) of ``gid`` on ``topic`` given the endpoints ``eps`` (cached once final); None: undecided."""
+        v = self._known(topic, gid)
+        if v is not None:
+            return v
+        node = next(((name, ns) for name, ns, g in eps if g == gid), None)
+        if node is None or node[0] == self.UNKNOWN_NODE:
+            return None                                   # the graph does not name it yet
+        want = (self.expected[topic], self.namespace)
+        if node != want:
+            v = ('unexpected sender', self._who(*node))
+        elif topic in self.pinned:
+            v = ('unexpected sender (name taken)', f'{self._who(*node)} (another publisher with the name of the wired '
+                 'one)')
+        else:
+            return None                                   # two endpoints of the expected node: held until one leaves
+        cache = self._verdicts[topic]
+        cache[gid] = v
+        if len(cache) > self.MAX_VERDICTS:
+            del cache[next(iter(cache))]
+        return v
+
+    def _decide(self, topic, gid, force):
+        last = self._last_lookup.get(topic)
+        if not force and last is not None and self._clock() - last < self.lookup_every_s:
+            return None
+        eps = self._endpoints(topic)
+        self._repin(topic, eps)
+        return self._verdict(topic, gid, eps)
+
+    def _reject(self, kind, topic, gid, who, n=1):
+        self.rejected[kind] += n
+        pin = self.pinned.get(topic)
+        self.rejections(kind, f'{n} message(s) on {topic} from {who} (GID {gid.hex()}); this node acts on {topic} '
+                        f'only from {self._who(self.expected[topic], self.namespace)}'
+                        + (f' (GID {pin.hex()})' if pin else ''), n)

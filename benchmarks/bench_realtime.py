@@ -349,6 +349,33 @@ def run_tail(args):
 
 
 # ================================================================================================== output
+def _code_rev() -> str:
+    """The code a table run measured: ``git describe --always --dirty`` of this checkout (``-dirty``: with
+    uncommitted changes), or 'unknown' outside git."""
+    try:
+        return subprocess.run(['git', 'describe', '--always', '--dirty'], cwd=ROOT, capture_output=True, text=True,
+                              check=True).stdout.strip() or 'unknown'
+    except (OSError, subprocess.CalledProcessError):
+        return 'unknown'
+
+
+#: misses within this many steps of the clock's start are the start's (the warm-ups and the handshake), the rest the
+#: run's; 50 steps = the first second
+START_STEPS = 50
+
+
+def history_entry(t: dict) -> dict:
+    """One table run's budget figures, kept in ``history``: the machine is shared and one run's p99 and maximum move
+    from run to run, so every run of the table stays in the results (the docs show them all, the newest first)."""
+    sep = [r for r in t['rows'] if not r['in_process'] and not r.get('fifo') and r['floor_ms']]
+    return {'when': t['when'], 'code': t.get('code', 'unknown'),
+            'rows': [{'hogs': r['hogs'], 'p99_ms': r['latency_ms']['p99'], 'floor_p99_ms': r['floor_ms']['p99_ms'],
+                      'max_ms': r['latency_ms']['max'], 'late': r['late'], 'safe': r['safe'],
+                      'load_1min': r['load_1min']} for r in sep],
+            'start_misses': sum(sum(1 for k in r['first_misses'] if k < START_STEPS) for r in t['rows']),
+            'budget': budget_lines(t)}
+
+
 def _f(x, spec='{:.2f}') -> str:
     return '—' if x is None else spec.format(x)
 
@@ -383,6 +410,25 @@ def render(res: dict) -> str:
                       + f' | {r["late"]} / {r["safe"]} ({r["audit"]["uncounted"]}) | {r["audit"]["after_last"]} |')
         md.append('')
         md.append('Budget (issue 28): ' + '; '.join(budget_lines(t)) + '.\n')
+    hist = res.get('history')
+    if hist:
+        md.append('Every run of this table (newest first; the budget verdicts of one run move with what else the '
+                  'shared machine ran; code = `git describe --dirty` of the checkout measured, "-dirty" = with '
+                  f'uncommitted changes; start misses = late or safe steps within the first {START_STEPS} steps of '
+                  'the clock, any row):\n')
+        md.append('| run | code | p99 / floor p99 at 0 / 4 / 8 hogs | max at 4 hogs [ms] | late / safe at 0, 4, 8 '
+                  'hogs | start misses | p99 budget | 4-hog max budget |')
+        md.append('|---|---|---|---|---|---|---|---|')
+        for h in reversed(hist):
+            by = {r['hogs']: r for r in h['rows']}
+            ratio = ' / '.join(_f(by[n]['p99_ms'] / by[n]['floor_p99_ms']) if n in by else '—' for n in (0, 4, 8))
+            late = ', '.join(f'{by[n]["late"]} / {by[n]["safe"]}' if n in by else '—' for n in (0, 4, 8))
+            verdict = {line.split(':')[0]: ('met' if ': met' in line else 'missed') for line in h['budget']}
+            p99v = next((v for k, v in verdict.items() if k.startswith('latency p99')), '—')
+            maxv = next((v for k, v in verdict.items() if k.startswith('max latency')), '—')
+            md.append(f'| {h["when"]} | {h["code"]} | {ratio} | {_f(by[4]["max_ms"]) if 4 in by else "—"} | {late} | '
+                      f'{h["start_misses"]} | {p99v} | {maxv} |')
+        md.append('')
     tail = res.get('tail')
     if tail:
         md.append(f'The tail, before ({tail["before_rev"]}) and after, measured with monotonic-clock probes around the '
@@ -494,6 +540,8 @@ def main(argv=None):
             res['tail'] = run_tail(args)
         else:
             res['table'] = run_table(args)
+            res['table']['code'] = _code_rev()
+            res.setdefault('history', []).append(history_entry(res['table']))
     write_outputs(res, args.docs)
     print(RESULTS_MD.read_text())
     return 0

@@ -38,3 +38,18 @@ def test_the_results_hold_the_issues_table_and_the_tail():
     tail = res['tail']
     assert len(tail['runs']) == 2 and set(tail['runs']) == set(tail['starts']) == set(tail['retention'])
     assert all(len(s) >= 3 for s in tail['starts'].values())
+
+
+def test_every_table_run_is_kept_with_its_budget_verdicts_and_the_newest_is_the_table():
+    b = _bench()
+    res = json.loads(b.RESULTS_JSON.read_text())
+    hist = res['history']
+    assert len(hist) >= 2 and [h['when'] for h in hist] == sorted(h['when'] for h in hist)
+    assert hist[-1] == b.history_entry(res['table'])         # the table shown is the newest run of the history
+    for h in hist:
+        assert sorted(r['hogs'] for r in h['rows']) == [0, 4, 8] and h['code']
+        assert any(line.startswith('latency p99') for line in h['budget'])
+    # the rendering shows every run, newest first
+    md = b.render(res)
+    rows = [line for line in md.split('Every run of this table', 1)[1].splitlines() if line.startswith('| 20')]
+    assert [r.split(' | ')[0][2:] for r in rows] == [h['when'] for h in reversed(hist)]

@@ -73,3 +73,35 @@ def test_the_controller_warm_up_runs_a_throwaway_core_and_the_contract_path():
     assert made[0].engine_starts > 0                                    # the throwaway core was driven
     # a core of the run (the same vehicle object) decides after the warm-up exactly as before it
     assert _decide(EcmsController(veh, params)) == ref
+
+
+def test_the_recognizer_warm_up_closes_periods_on_a_throwaway_tracker_and_leaves_the_run_alone():
+    from hev_style_recognizer import model_io
+    from hev_style_recognizer.defaults import default_model_path
+    from hev_style_recognizer.tracker import StyleTracker
+    from hev_style_recognizer.warmup import WARM_SAMPLES, warm_recognizer
+    model = model_io.load(default_model_path())
+
+    def drive(tr):
+        out = []
+        for k in range(400):
+            out += tr.add(k * 20_000_000, 0.5 if k % 60 < 30 else 0.0, 0.6 if k % 60 < 30 else -0.8,
+                          0.1 * (k % 60), 0.0 if k % 60 < 30 else 0.3)
+        return out
+    ref = drive(StyleTracker(model))                                   # before any warm-up
+    made, closed = [], []
+
+    class Probe(StyleTracker):
+        def add(self, *a, **k):
+            got = super().add(*a, **k)
+            closed.extend(got)
+            return got
+    readers = {T.PEDAL: cdr.pedal, T.ACCEL: cdr.accel_motion, T.ODOM: cdr.odom_motion}
+    read = []
+    took = warm_recognizer(lambda: made.append(Probe(model)) or made[-1],
+                           {t: (lambda raw, r=r: read.append(r(raw))) for t, r in readers.items()},
+                           {t: cdr_write.writer(t) for t in readers})
+    assert took > 0.0 and len(made) == 1
+    assert len(closed) == WARM_SAMPLES // 50                           # the periods closed by a sample (T = 1 s)
+    assert len(read) == 3 * WARM_SAMPLES                               # every sample through the contract's readers
+    assert drive(StyleTracker(model)) == ref and ref                   # the run's tracker: as without the warm-up

@@ -13,12 +13,16 @@ malformed messages are dropped before it (``hev_msgs_py.join``: a forged or futu
 the join forward nor evict the live one).  Each
 kind of rejection is counted in ``rejections`` and logged at once, then at most every 5 s per kind.  A bad
 parameter or model file raises ValueError (run_node: one-line error, exit status 2).
+
+Before its subscriptions exist the node runs its per-sample code on a throwaway tracker (``warmup``): the compiled
+core's first call in a process (numba loading its cached code) then costs start-up time, not the CPU the realtime
+plant and controller need in the first seconds of their clock (issue 28).
 """
 from __future__ import annotations
 
 from rclpy.clock import Clock, ClockType
 
-from hev_msgs_py import cdr
+from hev_msgs_py import cdr, cdr_write
 from hev_msgs_py import topics as T
 from hev_node_base.node import HevNode, run_node
 
@@ -26,6 +30,7 @@ from . import model_io
 from .defaults import default_model_path
 from .params import PARAMS
 from .tracker import StyleTracker
+from .warmup import warm_recognizer
 
 #: the inputs of one sample and their CDR readers (hev_msgs_py.cdr)
 _INPUTS = {T.PEDAL: cdr.pedal, T.ACCEL: cdr.accel_motion, T.ODOM: cdr.odom_motion}
@@ -45,9 +50,14 @@ class StyleRecognizerNode(HevNode):
         self.time_source = s.time_source
         self.model_path = s.model_file or str(default_model_path())
         try:
-            self.tracker = StyleTracker(model_io.load(self.model_path), s.period_s, s.idle_speed_mps, s.features)
+            model = model_io.load(self.model_path)
+            self.tracker = StyleTracker(model, s.period_s, s.idle_speed_mps, s.features)
         except ValueError as exc:
             raise ValueError(f'{self.get_name()} parameters: {exc}') from None
+        # before any subscription exists (so before a controller that waits for it can answer the plant's first
+        # state): the first sample must not pay the compiled core's first call (warmup)
+        self.warmup_s = warm_recognizer(lambda: StyleTracker(model, s.period_s, s.idle_speed_mps, s.features),
+                                        _INPUTS, {t: cdr_write.writer(t) for t in _INPUTS}, int(round(s.dt * 1e9)))
         self._drop_seen = {}
         self._warned = 0
         self._pending = []
@@ -67,7 +77,8 @@ class StyleRecognizerNode(HevNode):
             self.create_timer(0.1, self._flush_pending)
         self.get_logger().info(
             f'model {self.model_path}: features {",".join(self.tracker.features)}, T = {self.tracker.period_s:g} s, '
-            f'idle below {self.tracker.idle_speed_mps:g} m/s, time source {s.time_source}')
+            f'idle below {self.tracker.idle_speed_mps:g} m/s, time source {s.time_source} '
+            f'(warm-up {self.warmup_s * 1e3:.0f} ms)')
 
     # ------------------------------------------------------------------ inputs
     def _on_sample(self, got: dict):

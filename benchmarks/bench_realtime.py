@@ -372,7 +372,9 @@ def history_entry(t: dict) -> dict:
             'rows': [{'hogs': r['hogs'], 'p99_ms': r['latency_ms']['p99'], 'floor_p99_ms': r['floor_ms']['p99_ms'],
                       'max_ms': r['latency_ms']['max'], 'late': r['late'], 'safe': r['safe'],
                       'load_1min': r['load_1min']} for r in sep],
-            'start_misses': sum(sum(1 for k in r['first_misses'] if k < START_STEPS) for r in t['rows']),
+            'start_misses': {kind: sum(sum(1 for k in r['first_misses'] if k < START_STEPS)
+                                       for r in t['rows'] if r['in_process'] == (kind == 'in_process'))
+                             for kind in ('separate', 'in_process')},
             'budget': budget_lines(t)}
 
 
@@ -415,7 +417,7 @@ def render(res: dict) -> str:
         md.append('Every run of this table (newest first; the budget verdicts of one run move with what else the '
                   'shared machine ran; code = `git describe --dirty` of the checkout measured, "-dirty" = with '
                   f'uncommitted changes; start misses = late or safe steps within the first {START_STEPS} steps of '
-                  'the clock, any row):\n')
+                  'the clock, in the rows of separate processes (SCHED_FIFO row included) / in the one-process row):\n')
         md.append('| run | code | p99 / floor p99 at 0 / 4 / 8 hogs | max at 4 hogs [ms] | late / safe at 0, 4, 8 '
                   'hogs | start misses | p99 budget | 4-hog max budget |')
         md.append('|---|---|---|---|---|---|---|---|')
@@ -427,7 +429,7 @@ def render(res: dict) -> str:
             p99v = next((v for k, v in verdict.items() if k.startswith('latency p99')), '—')
             maxv = next((v for k, v in verdict.items() if k.startswith('max latency')), '—')
             md.append(f'| {h["when"]} | {h["code"]} | {ratio} | {_f(by[4]["max_ms"]) if 4 in by else "—"} | {late} | '
-                      f'{h["start_misses"]} | {p99v} | {maxv} |')
+                      f'{h["start_misses"]["separate"]} / {h["start_misses"]["in_process"]} | {p99v} | {maxv} |')
         md.append('')
     tail = res.get('tail')
     if tail:
